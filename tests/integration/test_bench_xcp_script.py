@@ -1,0 +1,33 @@
+"""scripts/bench_xcp.py runs and writes its figures (the figures themselves are not asserted:
+they are this machine's)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_bench_xcp_quick_writes_valid_json(tmp_path: Path) -> None:
+    out = tmp_path / "xcp.json"
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "bench_xcp.py"), "--events", "400",
+         "--repeats", "1", "--json", str(out)],
+        capture_output=True, text=True, timeout=300, cwd=ROOT,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    result = json.loads(out.read_text())
+    assert result["classic"]["packets_per_event"] == 11  # ODT 0: timestamp, then one float each
+    assert result["classic"]["frame_lengths"] == [5] * 11
+    assert result["fd"]["packets_per_event"] == 1
+    assert result["fd"]["frame_lengths"] == [48]
+    # ten floats every 2 ms do not fit a classic 500 kbit/s bus; on FD they take a sixth of it
+    assert result["classic"]["bus_share_nominal"] > 0.9
+    assert 0.1 < result["fd"]["bus_share_worst"] < 0.2
+    for name in ("classic", "fd"):
+        assert result[name]["engine"]["median_us"] > 0
+        assert result[name]["frames_sent_udp_multicast"]["median_us"] > 0
+    assert result["controller_compute_udp_multicast"]["median_us"] > 0
