@@ -22,6 +22,7 @@ from bench.contract.frames import frame_bits
 from bench.contract.quantize import Quantizer
 
 DBC_ENV_VAR = "BENCH_DBC"
+DEFAULT_BAUDRATE_BPS = 500_000
 DEFAULT_DBC_PATH = Path(__file__).resolve().parent / "suspension.dbc"
 """The DBC installed with the package: bench/contract/suspension.dbc, a link to dbc/suspension.dbc
 in a checkout and a copy of it in a wheel (setuptools follows the link)."""
@@ -123,6 +124,15 @@ class BenchDatabase:
     def param_ids(self) -> dict[str, int]:
         """Runtime parameter name -> id from BENCH_CTRL.ParamId."""
         return self.value_table(signals.BENCH_CTRL, "ParamId")
+
+    @cached_property
+    def baudrate_bps(self) -> int:
+        """The nominal bit rate: the DBC's Baudrate attribute, else 500000."""
+        attrs = self.db.dbc.attributes if self.db.dbc is not None else {}
+        attr = attrs.get("Baudrate")
+        if attr is not None and isinstance(attr.value, int) and attr.value > 0:
+            return attr.value
+        return DEFAULT_BAUDRATE_BPS
 
     def e2e_data_id(self, message_name: str) -> int:
         """The E2EDataId attribute of a message (its frame id when the attribute is absent)."""

@@ -24,8 +24,22 @@ ECU_STATUS = "ECU_STATUS"
 CTRL_STATUS = "CTRL_STATUS"
 BENCH_STATUS = "BENCH_STATUS"
 PLANT_TRUTH = "PLANT_TRUTH"
+XCP_CTRL_REQUEST = "XCP_CTRL_REQUEST"
+XCP_CTRL_RESPONSE = "XCP_CTRL_RESPONSE"
+XCP_ECU_REQUEST = "XCP_ECU_REQUEST"
+XCP_ECU_RESPONSE = "XCP_ECU_RESPONSE"
 OPTIONAL_CYCLIC = (WHEEL_LOAD_REQUEST, PLANT_TRUTH)
 """Cyclic messages sent only on demand (GenMsgSendType IfActive): not in the default bus load."""
+
+XCP_MESSAGES_OF_NODE = {
+    "CTRL": (XCP_CTRL_REQUEST, XCP_CTRL_RESPONSE),
+    "ECU": (XCP_ECU_REQUEST, XCP_ECU_RESPONSE),
+}
+"""The XCP-on-CAN slaves: node -> (request message, response message). The master sends on
+the request id (pyxcp's can_id_master), the slave answers and sends DAQ on the response id
+(can_id_slave); both ids come from the DBC. Sent on demand (GenMsgSendType IfActive), without
+E2E protection (XCP has none of its own)."""
+XCP_MESSAGES = frozenset(name for pair in XCP_MESSAGES_OF_NODE.values() for name in pair)
 
 STATUS_MESSAGE_OF_NODE = {
     "PLANT": PLANT_STATUS,
@@ -82,6 +96,10 @@ REQUIRED_SIGNALS: dict[str, tuple[str, ...]] = {
     CTRL_STATUS: (*_NODE_STATUS, "Strategy", *_E2E_PAGES),
     BENCH_STATUS: ("Crc", "Counter", "Page", "NodeState", "StepCount", "Overruns"),
     PLANT_TRUTH: ("Crc", "Counter", "LiftedOff", "BodyAccel", "WheelLoad", "SpringTravel"),
+    XCP_CTRL_REQUEST: (),
+    XCP_CTRL_RESPONSE: (),
+    XCP_ECU_REQUEST: (),
+    XCP_ECU_RESPONSE: (),
 }
 
 

@@ -189,3 +189,24 @@ def test_fd_frame_bits_follow_linux_and_reject_lengths_fd_cannot_carry() -> None
     for bad in (9, 13, 65):
         with pytest.raises(DbcError, match="cannot carry"):
             fd_frame_bits(bad)
+
+
+def test_xcp_messages_per_slave_node_on_demand_and_out_of_the_load() -> None:
+    ids = {}
+    for node, (request, response) in signals.XCP_MESSAGES_OF_NODE.items():
+        for name, sender in ((request, "BENCH"), (response, node)):
+            m = DB.message(name)
+            assert m.length == 8 and not m.is_fd and not m.is_extended_frame, name
+            assert m.senders == [sender] and m.cycle_time is None, name
+            assert DB.is_optional(name), name  # GenMsgSendType IfActive
+            assert m.comment and "XCP" in m.comment, name
+            ids[name] = m.frame_id
+    assert ids == {
+        "XCP_CTRL_REQUEST": 0x7E0, "XCP_CTRL_RESPONSE": 0x7E1,
+        "XCP_ECU_REQUEST": 0x7E2, "XCP_ECU_RESPONSE": 0x7E3,
+    }  # fmt: skip
+    assert max(m.frame_id for m in DB.db.messages) == 0x7E3  # the lowest priority
+    assert all(m.name not in signals.XCP_MESSAGES for m in DB.cyclic_messages())
+    assert DB.bus_load(500_000, stuffing="worst") == pytest.approx(0.4608, abs=1e-4)
+    choices = DB.signal("XCP_CTRL_REQUEST", "XcpCommand").choices or {}
+    assert {int(k): str(v) for k, v in choices.items()}[0xFF] == "CONNECT"
