@@ -16,7 +16,11 @@ Definitions (all times in s, loads as a share 0..1 of ``bitrate_bps``):
   but not in the load; remote frames count as frames without data; CAN FD frames are counted
   apart (the classic frame model does not apply to them);
 * DBC load: the default profile's cyclic messages (`BenchDatabase.bus_load`) plus the on-demand
-  ones that appear in the frames, at their GenMsgCycleTime.
+  ones that appear in the frames, at their GenMsgCycleTime;
+* XCP (the DBC's XCP request and response messages, bench.contract.signals.XCP_MESSAGES): on
+  demand and without a cycle time, so the DBC predicts nothing for them. Their frames are in the
+  load of the frames (the bus carries them) and counted apart, per message (marked XCP) and in
+  total (``xcp_load_*``); the measured / DBC ratio compares the frames without XCP.
 """
 
 from __future__ import annotations
@@ -30,8 +34,9 @@ from typing import Any
 import can
 import numpy as np
 
+from bench.contract import signals
 from bench.contract.dbc import BenchDatabase
-from bench.contract.errors import ConfigError
+from bench.contract.errors import ConfigError, DbcError
 from bench.contract.frames import frame_bits
 from bench.runtime.receive import Receiver
 
@@ -59,6 +64,8 @@ class MessageStats:
     """Bits of all its frames in the window, worst-case stuff bits."""
     dbc_rate_hz: float | None = None
     """1 / GenMsgCycleTime when the DBC has the message as cyclic."""
+    xcp: bool = False
+    """One of the DBC's XCP messages (on demand, no cycle time)."""
 
     @property
     def rate_ratio(self) -> float:
@@ -81,6 +88,9 @@ class BusStats:
     messages: list[MessageStats] = field(default_factory=list)
     dbc_load_nominal: float | None = None
     dbc_load_worst: float | None = None
+    xcp_bits_nominal: int = 0
+    """Bits of the XCP frames in the window (included in bits_nominal)."""
+    xcp_bits_worst: int = 0
 
     @property
     def load_nominal(self) -> float:
@@ -93,14 +103,24 @@ class BusStats:
         return _share(self.bits_worst, self.duration_s, self.bitrate_bps)
 
     @property
+    def xcp_load_nominal(self) -> float:
+        """Load of the XCP frames in the window, without stuff bits (part of load_nominal)."""
+        return _share(self.xcp_bits_nominal, self.duration_s, self.bitrate_bps)
+
+    @property
+    def xcp_load_worst(self) -> float:
+        """Load of the XCP frames in the window, worst-case stuff bits."""
+        return _share(self.xcp_bits_worst, self.duration_s, self.bitrate_bps)
+
+    @property
     def load_ratio_nominal(self) -> float:
-        """Measured / DBC load, nominal (NaN without a DBC)."""
-        return _div(self.load_nominal, self.dbc_load_nominal)
+        """Measured load without XCP / DBC load, nominal (NaN without a DBC)."""
+        return _div(self.load_nominal - self.xcp_load_nominal, self.dbc_load_nominal)
 
     @property
     def load_ratio_worst(self) -> float:
-        """Measured / DBC load, worst case (NaN without a DBC)."""
-        return _div(self.load_worst, self.dbc_load_worst)
+        """Measured load without XCP / DBC load, worst case (NaN without a DBC)."""
+        return _div(self.load_worst - self.xcp_load_worst, self.dbc_load_worst)
 
     def to_dict(self) -> dict[str, Any]:
         """Every field and derived figure, for JSON."""
@@ -114,6 +134,8 @@ class BusStats:
             load_worst=self.load_worst,
             load_ratio_nominal=self.load_ratio_nominal,
             load_ratio_worst=self.load_ratio_worst,
+            xcp_load_nominal=self.xcp_load_nominal,
+            xcp_load_worst=self.xcp_load_worst,
         )
         return out
 
@@ -133,11 +155,7 @@ def _div(a: float, b: float | None) -> float:
 
 def dbc_bitrate_bps(db: BenchDatabase | None) -> int:
     """The DBC's Baudrate attribute, else `DEFAULT_BITRATE_BPS`."""
-    if db is not None and db.db.dbc is not None:
-        attr = db.db.dbc.attributes.get("Baudrate")
-        if attr is not None and isinstance(attr.value, int) and attr.value > 0:
-            return attr.value
-    return DEFAULT_BITRATE_BPS
+    return db.baudrate_bps if db is not None else DEFAULT_BITRATE_BPS
 
 
 def message_frame_bits(msg: can.Message, stuffing: str) -> int:
@@ -219,6 +237,7 @@ def analyze(
         acc[1] += worst
     by_key = {} if db is None else {(m.frame_id, m.is_extended_frame): m for m in db.db.messages}
     messages = []
+    xcp_nominal = xcp_worst = 0
     for key in sorted(times):
         ts = np.asarray(times[key], dtype=np.float64)
         m = by_key.get(key)
@@ -233,6 +252,10 @@ def analyze(
             lo, hi = float(periods.min()), float(periods.max())
         else:
             rate = mean = std = max_dev = lo = hi = math.nan
+        is_xcp = m is not None and m.name in signals.XCP_MESSAGES
+        if is_xcp:
+            xcp_nominal += bits[key][0]
+            xcp_worst += bits[key][1]
         messages.append(
             MessageStats(
                 frame_id=key[0],
@@ -249,6 +272,7 @@ def analyze(
                 bits_nominal=bits[key][0],
                 bits_worst=bits[key][1],
                 dbc_rate_hz=dbc_rate,
+                xcp=is_xcp,
             )
         )
     dbc_nominal = dbc_worst = None
@@ -266,6 +290,8 @@ def analyze(
         messages=messages,
         dbc_load_nominal=dbc_nominal,
         dbc_load_worst=dbc_worst,
+        xcp_bits_nominal=xcp_nominal,
+        xcp_bits_worst=xcp_worst,
     )
 
 
@@ -297,9 +323,10 @@ def format_stats(stats: BusStats) -> str:
     ]
     for m in stats.messages:
         ident = f"0x{m.frame_id:08X}" if m.is_extended else f"0x{m.frame_id:03X}"
+        dbc_rate = f"{'XCP':>7}" if m.xcp else _f(m.dbc_rate_hz or math.nan, ".1f", 7)
         lines.append(
             f"{ident:>10} {m.name:<20} {m.count:>7} {_f(m.rate_hz, '.1f', 8)} "
-            f"{_f(m.dbc_rate_hz or math.nan, '.1f', 7)} {_f(m.rate_ratio, '.3f', 6)} "
+            f"{dbc_rate} {_f(m.rate_ratio, '.3f', 6)} "
             f"{_f(m.mean_period_s * 1e3, '.3f', 9)} {_f(m.period_std_s * 1e6, '.0f', 7)} "
             f"{_f(m.period_max_dev_s * 1e6, '.0f', 9)} "
             f"{_f(stats.message_load(m) * 100, '.2f', 5)}%"
@@ -312,11 +339,17 @@ def format_stats(stats: BusStats) -> str:
         f"bus load at {stats.bitrate_bps:g} bit/s from the frames: "
         f"{stats.load_nominal:.1%} nominal, {stats.load_worst:.1%} worst case with bit stuffing"
     )
+    if stats.xcp_bits_nominal:
+        lines.append(
+            f"  of which XCP (on demand, not in the DBC load): {stats.xcp_load_nominal:.1%} "
+            f"nominal, {stats.xcp_load_worst:.1%} worst"
+        )
     if stats.dbc_load_nominal is not None and stats.dbc_load_worst is not None:
         lines.append(
             f"DBC computation for the same messages: {stats.dbc_load_nominal:.1%} nominal, "
-            f"{stats.dbc_load_worst:.1%} worst; measured / DBC "
-            f"{stats.load_ratio_nominal:.3f} nominal, {stats.load_ratio_worst:.3f} worst"
+            f"{stats.dbc_load_worst:.1%} worst; measured"
+            + (" without XCP" if stats.xcp_bits_nominal else "")
+            + f" / DBC {stats.load_ratio_nominal:.3f} nominal, {stats.load_ratio_worst:.3f} worst"
         )
     return "\n".join(lines)
 
@@ -336,10 +369,27 @@ def format_dbc(db: BenchDatabase, bitrate_bps: float) -> str:
             f"{ml.bits_worst * ml.rate_hz / bitrate_bps:>7.2%}"
             + ("  on demand" if ml.optional else "")
         )
+    lines.extend(xcp_lines(db))
     lines.append(
         f"bus load, default profile: {db.bus_load(bitrate_bps, stuffing='none'):.1%} nominal, "
         f"{db.bus_load(bitrate_bps, stuffing='worst'):.1%} worst case; with the on-demand "
         f"messages {db.bus_load(bitrate_bps, stuffing='none', include_optional=True):.1%} / "
-        f"{db.bus_load(bitrate_bps, stuffing='worst', include_optional=True):.1%}"
+        f"{db.bus_load(bitrate_bps, stuffing='worst', include_optional=True):.1%} (without XCP)"
     )
     return "\n".join(lines)
+
+
+def xcp_lines(db: BenchDatabase) -> list[str]:
+    """The DBC's XCP messages as `bench dbc` and `bench busload` list them: on demand, no
+    cycle time, so in no computed load; a live bus or a log shows what they add."""
+    lines = []
+    for name in sorted(signals.XCP_MESSAGES):
+        try:
+            m = db.message(name)
+        except DbcError:
+            continue
+        lines.append(
+            f"0x{m.frame_id:03X} {m.name:<20} {m.length:>3}      XCP  on demand, not in the "
+            "load (a live bus or a log shows its frames)"
+        )
+    return lines

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from bench.analysis.busload import xcp_lines
+from bench.contract import signals
 from bench.contract.dbc import load_database
 from bench.runtime.args import positive_int
 
@@ -33,12 +35,17 @@ def run(args: argparse.Namespace) -> int:
             f" {nominal:>6.1%}/{worst:<6.1%}" + ("  on demand" if ml.optional else "")
         )
     for m in db.db.messages:
-        if not m.cycle_time:
+        if not m.cycle_time and m.name not in signals.XCP_MESSAGES:
             print(f"0x{m.frame_id:03X} {m.name:<20} {m.length:>3}    event  (not in the load)")
+    for line in xcp_lines(db):
+        print(line)
     print(
         f"bus load, default profile: {db.bus_load(args.bitrate, stuffing='none'):.1%} nominal, "
         f"{db.bus_load(args.bitrate, stuffing='worst'):.1%} worst case with bit stuffing"
     )
     with_optional = db.bus_load(args.bitrate, stuffing="worst", include_optional=True)
-    print(f"bus load with the on-demand messages too: {with_optional:.1%} worst case")
+    print(
+        f"bus load with the on-demand messages too: {with_optional:.1%} worst case; XCP comes "
+        "on top as its master configures it (a DAQ list's frames per event)"
+    )
     return 0

@@ -138,3 +138,47 @@ def test_an_empty_log_and_a_bad_file(tmp_path: Path) -> None:
     bad.write_text("not a log")
     with pytest.raises(ConfigError):
         read_log(bad)
+
+
+def test_xcp_frames_are_counted_apart_and_out_of_the_dbc_comparison() -> None:
+    """A DAQ list of 10 floats on the controller's 2 ms event, as pyxcp lays it out on classic
+    CAN: ODT 0 the PID and the timestamp (5 bytes), then one float per frame (5 bytes); plus a
+    request and its response."""
+    from bench.analysis.busload import format_stats
+
+    frames = synthetic()
+    request_id = DB.message("XCP_CTRL_REQUEST").frame_id
+    response_id = DB.message("XCP_CTRL_RESPONSE").frame_id
+    frames.append(can.Message(timestamp=T0 + 0.0001, arbitration_id=request_id,
+                              is_extended_id=False, data=bytes((0xFD,))))  # fmt: skip
+    frames.append(can.Message(timestamp=T0 + 0.0003, arbitration_id=response_id,
+                              is_extended_id=False, data=bytes(6)))  # fmt: skip
+    for k in range(10):
+        for j in range(11):
+            frames.append(can.Message(timestamp=T0 + 0.001 + k * 0.002 + j * 1e-5,
+                                      arbitration_id=response_id, is_extended_id=False,
+                                      data=bytes((j,)) + bytes(4)))  # fmt: skip
+    frames.sort(key=lambda f: f.timestamp)
+    clean = analyze(synthetic(), BITRATE, DB)
+    stats = analyze(frames, BITRATE, DB)
+    by_name = {m.name: m for m in stats.messages}
+    response = by_name["XCP_CTRL_RESPONSE"]
+    assert response.xcp and by_name["XCP_CTRL_REQUEST"].xcp and not by_name["SENS_ACCEL"].xcp
+    assert response.count == 111 and response.dbc_rate_hz is None
+    bits_5 = (47 + 40, 47 + 40 + (34 + 40 - 1) // 4)
+    bits_1, bits_6 = (47 + 8, 47 + 8 + (34 + 8 - 1) // 4), (95, 115)
+    xcp_nominal = 110 * bits_5[0] + bits_6[0] + bits_1[0]
+    xcp_worst = 110 * bits_5[1] + bits_6[1] + bits_1[1]
+    assert (stats.xcp_bits_nominal, stats.xcp_bits_worst) == (xcp_nominal, xcp_worst)
+    assert stats.bits_nominal == clean.bits_nominal + xcp_nominal  # the bus carries them
+    # The DBC predicts nothing for XCP, so the comparison leaves it out.
+    assert stats.dbc_load_nominal == clean.dbc_load_nominal
+    assert stats.load_ratio_nominal == pytest.approx(clean.load_ratio_nominal)
+    assert stats.load_ratio_worst == pytest.approx(clean.load_ratio_worst)
+    text = format_stats(stats)
+    assert "of which XCP (on demand, not in the DBC load)" in text
+    assert "measured without XCP / DBC" in text
+    row = next(line for line in text.splitlines() if "XCP_CTRL_RESPONSE" in line)
+    assert row.split()[4] == "XCP"
+    d = stats.to_dict()
+    assert d["xcp_load_nominal"] == pytest.approx(xcp_nominal / (0.020 * BITRATE), rel=1e-3)
