@@ -6,7 +6,9 @@ hex, message name, sender node and the signals as Name=value[unit] (value-table 
 name); raw adds "[dlc] data bytes". Frames the DBC does not know are shown raw after
 "?? unknown"; frames that fail to decode (wrong length, multiplexer value without a page) are
 shown raw after "!! undecodable: reason"; error frames show as ERRORFRAME and remote frames as
-REMOTE [dlc]. Nothing the bus delivers ends in a traceback.
+REMOTE [dlc]. XCP frames (as long as their packet, up to the DBC length) show their first byte
+by its value table (command, or RES/ERR/EV/SERV/ODT number) and always the raw packet. Nothing
+the bus delivers ends in a traceback.
 
 Message and node filters select what is shown (both given: both must match); with a filter,
 unknown ids and error frames are hidden, but still counted. :func:`monitor` stops after a count
@@ -25,6 +27,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, TextIO, cast
 
+from bench.contract.signals import XCP_MESSAGES
 from bench.rig.listen import Listener, stop_on_signals
 
 if TYPE_CHECKING:
@@ -104,6 +107,8 @@ class _Entry:
     label: str
     shown: bool
     formatters: dict[str, Callable[[Any], str]] = field(default_factory=dict)
+    packet: bool = False
+    """An XCP message: frames carry one packet of up to the DBC length."""
 
 
 def _raw(msg: can.Message) -> str:
@@ -149,6 +154,7 @@ class FrameFormatter:
                 f"{message.name:<{NAME_WIDTH}} {senders:<{NODE_WIDTH}}",
                 shown,
                 {s.name: _value_formatter(s) for s in message.signals},
+                packet=message.name in XCP_MESSAGES,
             )
         self._cache[key] = entry
         return entry
@@ -200,6 +206,12 @@ class FrameFormatter:
         head = f"{self._stamp(msg)} {id_text}  {entry.label}"
         data = msg.data
         message = entry.message
+        if entry.packet and 0 < len(data) <= message.length:
+            # Decode the first byte's signal; the rest of the packet is shown raw.
+            padded = bytes(data) + bytes(message.length - len(data))
+            decoded = cast("dict[str, Any]", message.decode(padded, decode_choices=True))
+            values = " ".join(entry.formatters[name](value) for name, value in decoded.items())
+            return f"{head} {values} {_raw(msg)}"
         if len(data) != message.length:
             counts.undecodable += 1
             return (
