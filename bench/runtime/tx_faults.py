@@ -164,7 +164,11 @@ class TxFaults:
             changed = True
         if changed:
             msg = can.Message(
-                arbitration_id=msg.arbitration_id, data=data, is_extended_id=msg.is_extended_id
+                arbitration_id=msg.arbitration_id,
+                data=data,
+                is_extended_id=msg.is_extended_id,
+                is_fd=msg.is_fd,
+                bitrate_switch=msg.bitrate_switch,
             )
         hold_ns = f.delay_ns + (rng.randrange(f.jitter_ns + 1) if f.jitter_ns else 0)
         if hold_ns:

@@ -163,6 +163,21 @@ def test_tx_faults_each_kind() -> None:
     assert not tx.set_fault(FaultKind.DELAY, fid, 0, 1e9)
 
 
+def test_a_changed_fd_frame_stays_an_fd_frame() -> None:
+    """Corrupting (or substituting in) a CAN FD frame keeps its FD and bit-rate-switch flags:
+    a 12-byte payload is no classic frame."""
+    fid = DB.message(signals.DAMPER_CMD).frame_id
+    tx = TxFaults(DB, {fid}, clock_ns=lambda: 0)
+    assert tx.set_fault(FaultKind.CORRUPT_CRC, fid, 0, 1.0)
+    fd = can.Message(arbitration_id=fid, data=bytes(range(12)), is_extended_id=False,
+                     is_fd=True, bitrate_switch=True)  # fmt: skip
+    classic = can.Message(arbitration_id=fid, data=bytes(8), is_extended_id=False)
+    (out,) = tx.apply(fd)
+    assert out.is_fd and out.bitrate_switch and out.data[0] == 0xFF and len(out.data) == 12
+    (out,) = tx.apply(classic)
+    assert not out.is_fd and not out.bitrate_switch and out.data[0] == 0xFF
+
+
 def virtual_pair() -> tuple[can.BusABC, can.BusABC]:
     channel = f"e2e-{uuid.uuid4()}"
     return (
