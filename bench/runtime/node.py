@@ -20,6 +20,16 @@ since the last status frame.
 Receiving never raises: every frame goes through `NodeBase.dispatch`, which counts it
 (``rx_frames``), error frames (``rx_error_frames``), ids nobody here reads (``rx_unknown``) and
 every bad frame (``rx_bad``, never reset; ``rx_errors``, page 1, reset by RESET_STATS).
+
+Parameter changes, from BENCH_CTRL or from XCP, go through `NodeBase.change_param`: the range
+of bench.contract.params (as IEEE singles), then the node's apply_param (the core's own rules);
+each is logged ("parameter X set to Y by SOURCE") and counted by source in the exit report.
+
+XCP (`NodeBase.attach_xcp`, bench.runtime.xcp_node): request frames on the node's request id
+are answered in `dispatch`, i.e. between two ticks on the node's own thread, so a calibration
+write takes effect at a tick boundary; responses and DAQ go out through `send` (so injected
+faults apply to them too). The node calls `xcp_event` at the point of its tick an event
+channel stands for; while no DAQ list runs that costs one test of ``xcp_daq``.
 """
 
 from __future__ import annotations
@@ -42,6 +52,8 @@ from bench.contract.signals import NodeState
 from bench.runtime.clock import FixedRateLoop, LatenessStats, MonotonicClock
 from bench.runtime.receive import Receiver
 from bench.runtime.tx_faults import TxFaults
+from bench.runtime.xcp_can import XcpCanConfig, XcpOnCan
+from bench.runtime.xcp_node import SlaveSpec, build_slave
 
 LOG = logging.getLogger(__name__)
 
@@ -60,6 +72,8 @@ RX_TIMEOUT_CYCLES = 10
 """Receive deadline of a cyclic input in its DBC cycle times (20 ms at 2 ms), unless a node
 says otherwise (the ECU uses its command timeout)."""
 _BAD_STATES = (E2EState.CRC_ERROR, E2EState.WRONG_SEQUENCE)
+BENCH_CTRL_SOURCE = "BENCH_CTRL"
+"""How a parameter change by a BENCH_CTRL frame (bench set, params load) is named."""
 
 
 class NodeBase:
@@ -129,6 +143,12 @@ class NodeBase:
             self._bench_fault.frame_id: self._on_bench_fault,
         }
         """Frame id -> receive handler; nodes add theirs. Every other id counts as unknown."""
+        self.param_changes: dict[str, int] = {}
+        """Parameter changes applied, by source (BENCH_CTRL, XCP)."""
+        self.xcp: XcpOnCan | None = None
+        """The node's XCP slave on CAN (attach_xcp), or None."""
+        self.xcp_daq = False
+        """True while a DAQ list runs (updated after every XCP request)."""
 
     # -- sending --------------------------------------------------------------------------
 
@@ -231,6 +251,38 @@ class NodeBase:
         if self.tx_faults.held:
             for out in self.tx_faults.due(now_ns):
                 self._send_raw(out)
+
+    # -- XCP ------------------------------------------------------------------------------
+
+    def attach_xcp(self, spec: SlaveSpec) -> XcpOnCan:
+        """Host an XCP slave: the memory map of ``spec`` bound to this node, on the request
+        and response ids of the node's DBC messages."""
+        xcp = XcpOnCan(build_slave(self.db, spec, self), XcpCanConfig.from_dbc(self.db, self.NAME))
+        self.xcp = xcp
+        self.handlers[xcp.config.request_id] = self._on_xcp_request
+        return xcp
+
+    def _on_xcp_request(self, msg: can.Message, _now_ns: int) -> None:
+        xcp = self.xcp
+        if xcp is None:
+            return
+        if not xcp.is_request(msg):  # a remote or error frame on the request id
+            self.count_bad()
+            return
+        response = xcp.on_request(msg)
+        self.xcp_daq = xcp.slave.daq_running
+        if response is not None:
+            self.send(response)
+
+    def xcp_event(self, channel: int, now_ns: int) -> None:
+        """One occurrence of an XCP event channel: the DAQ frames of the lists running on it,
+        sent now. Callers test ``xcp_daq`` first (the whole cost while nothing is measured)."""
+        xcp = self.xcp
+        if xcp is None:
+            return
+        send = self.send
+        for frame in xcp.event(channel, now_ns):
+            send(frame)
 
     # -- receiving ------------------------------------------------------------------------
 
@@ -413,10 +465,7 @@ class NodeBase:
             if param_owner(name) != self.NAME:
                 return
             try:
-                # The table's range first (the same check the tools make before sending),
-                # then the owning core's own rules in apply_param.
-                value = param_spec(name).check(float(values["ParamValue"]), float32=True)
-                self.apply_param(name, value)
+                self.change_param(name, float(values["ParamValue"]), BENCH_CTRL_SOURCE)
                 result = Ack.OK
             except ConfigError as exc:
                 LOG.warning("%s: parameter %s refused: %s", self.NAME, name, exc)
@@ -439,6 +488,17 @@ class NodeBase:
     def _ack(self, counter: int, result: Ack, param_id: int) -> None:
         self.ack_counter, self.ack_result, self.ack_param_id = counter, result, param_id
         self.send_status(page=Page.ACK)
+
+    def change_param(self, name: str, value: float, source: str) -> float:
+        """Apply a runtime parameter from ``source`` (BENCH_CTRL, XCP): the table's range
+        first, the value taken as an IEEE single as it travelled (the check the tools make
+        before sending), then the owning core's own rules in apply_param. Logged and counted;
+        ConfigError (nothing changed) for a bad value. Returns the value applied."""
+        value = param_spec(name).check(value, float32=True)
+        self.apply_param(name, value)
+        self.param_changes[source] = self.param_changes.get(source, 0) + 1
+        LOG.info("%s: parameter %s set to %g by %s", self.NAME, name, value, source)
+        return value
 
     def apply_strategy(self, name: str) -> None:
         """Change the control strategy (controller only)."""
@@ -482,6 +542,8 @@ class NodeBase:
             "rx_implausible": self.implausible,
             "tx_errors": self.tx_errors,
             "e2e": {c.name: c.counts() for c in self.checkers.values()},
+            "param_changes": dict(self.param_changes),
+            "xcp": None if self.xcp is None else self.xcp.totals(),
         }
 
     def summary(self) -> str:
@@ -492,6 +554,7 @@ class NodeBase:
             f"timeouts {c.timeouts}"
             for c in self.checkers.values()
         )
+        changes = ", ".join(f"{n} by {s}" for s, n in sorted(self.param_changes.items()))
         return (
             f"{self.NAME}: {self.step_count} steps, {self.overruns} overruns, "
             f"lateness {self.lateness.summary()}, rx errors {self.rx_errors}, "
@@ -502,4 +565,7 @@ class NodeBase:
                if self.tx_faults.dropped or self.tx_faults.corrupted or self.tx_faults.delayed
                else "")
             + (f"; E2E {e2e}" if e2e else "")
+            + (f"; parameters changed {changes}" if changes else "")
+            + (f"; XCP {self.xcp.describe()}" if self.xcp is not None and self.xcp.frames_in
+               else "")
         )  # fmt: skip

@@ -18,8 +18,11 @@ from dataclasses import dataclass
 
 import can
 
+from bench.contract import signals
+from bench.contract.dbc import BenchDatabase
+from bench.contract.errors import DbcError
 from bench.contract.xcp import can_payload_length
-from bench.runtime.xcp_slave import XcpSlave
+from bench.runtime.xcp_slave import SlaveConfig, XcpSlave
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,6 +48,53 @@ class XcpCanConfig:
         if not 0 <= self.padding <= 0xFF:
             raise ValueError("padding is one byte")
 
+    @classmethod
+    def from_dbc(cls, db: BenchDatabase, node: str) -> XcpCanConfig:
+        """The CAN side of a node's slave as the DBC gives it: the ids of its request and
+        response messages (bench.contract.signals.XCP_MESSAGES_OF_NODE), 29-bit when the DBC
+        says so, CAN FD when the response message is an FD frame (VFrameFormat; its length is
+        then the slave's MAX_CTO/MAX_DTO, see :func:`slave_config_from_dbc`). DbcError when
+        the DBC lacks them or they cannot carry XCP."""
+        request_name, response_name = _messages_of(node)
+        request, response = db.message(request_name), db.message(response_name)
+        for m in (request, response):
+            limit = 64 if m.is_fd else 8
+            if not 8 <= m.length <= limit:
+                raise DbcError(
+                    f"{db.path}: {m.name} is {m.length} bytes; an XCP message is 8 bytes "
+                    "(classic) or up to 64 (CAN FD)"
+                )
+        if request.is_extended_frame != response.is_extended_frame:
+            raise DbcError(f"{db.path}: {request.name} and {response.name} differ in id format")
+        try:
+            return cls(
+                request.frame_id,
+                response.frame_id,
+                extended_id=bool(response.is_extended_frame),
+                fd=bool(response.is_fd),
+            )
+        except ValueError as exc:
+            raise DbcError(f"{db.path}: XCP of {node}: {exc}") from None
+
+
+def _messages_of(node: str) -> tuple[str, str]:
+    try:
+        return signals.XCP_MESSAGES_OF_NODE[node]
+    except KeyError:
+        raise DbcError(
+            f"{node} has no XCP slave; nodes with one: {', '.join(signals.XCP_MESSAGES_OF_NODE)}"
+        ) from None
+
+
+def slave_config_from_dbc(db: BenchDatabase, node: str) -> SlaveConfig:
+    """The slave's packet limits from its DBC messages: MAX_CTO = the request message's length,
+    MAX_DTO = the response message's (8 on classic CAN, up to 64 on CAN FD)."""
+    request_name, response_name = _messages_of(node)
+    return SlaveConfig(
+        max_cto=min(db.message(request_name).length, db.message(response_name).length),
+        max_dto=db.message(response_name).length,
+    )
+
 
 class XcpOnCan:
     """A slave engine behind two CAN ids."""
@@ -60,6 +110,28 @@ class XcpOnCan:
         self.config = config
         self.frames_in = 0
         self.frames_out = 0
+
+    def totals(self) -> dict[str, object]:
+        """The slave's counters for an exit report."""
+        s = self.slave
+        return {
+            "request_id": self.config.request_id,
+            "response_id": self.config.response_id,
+            "frames_in": self.frames_in,
+            "frames_out": self.frames_out,
+            "requests": s.requests,
+            "errors": s.errors,
+            "dtos": s.dtos,
+            "daq_errors": s.daq_errors,
+            "connected": s.connected,
+        }
+
+    def describe(self) -> str:
+        """One line for a node's summary."""
+        s = self.slave
+        return f"requests {s.requests} (errors {s.errors}), DAQ packets {s.dtos}" + (
+            f", DAQ samples failed {s.daq_errors}" if s.daq_errors else ""
+        )
 
     def is_request(self, msg: can.Message) -> bool:
         """True for a data frame on the request id."""

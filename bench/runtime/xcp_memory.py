@@ -37,6 +37,7 @@ import zlib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Generic, TypeVar
 
 from bench.contract.errors import BenchError, ConfigError
 from bench.contract.params import ParamSpec
@@ -160,6 +161,9 @@ class Calibration:
     description: str = ""
     unit: str = ""
     dtype: DataType = field(default=DataType.FLOAT32)
+    spec: ParamSpec | None = None
+    """The runtime parameter this object is (from_param): its range check is the one
+    `bench set` and BENCH_CTRL make, ParamSpec.contains with float32 ends."""
 
     @property
     def size(self) -> int:
@@ -174,6 +178,8 @@ class Calibration:
 
     def accepts(self, value: float) -> bool:
         """True for a finite value inside the range, the ends taken as float32."""
+        if self.spec is not None:
+            return self.spec.contains(value, float32=True)
         if not math.isfinite(value):
             return False
         lo, hi = float32(self.minimum), float32(self.maximum)
@@ -199,10 +205,45 @@ class Calibration:
             minimum_open=spec.minimum_open,
             description=spec.description,
             unit=spec.unit,
+            spec=spec,
         )
 
 
 MemoryObject = Measurement | Calibration
+
+NodeT = TypeVar("NodeT")
+
+
+@dataclass(frozen=True, slots=True)
+class Variable(Generic[NodeT]):
+    """One row of a node's table of measurement objects: what the A2L says of it and how to
+    read it from the node (``get(node)``). :meth:`bind` makes the Measurement of one node; a
+    table bound to no node (the A2L writer's) reads 0."""
+
+    name: str
+    address: int
+    dtype: DataType
+    get: Callable[[NodeT], float]
+    description: str = ""
+    unit: str = ""
+    minimum: float | None = None
+    maximum: float | None = None
+    states: Mapping[int, str] | None = None
+
+    def bind(self, node: NodeT | None) -> Measurement:
+        get = self.get
+        read: Callable[[], float] = (lambda: 0.0) if node is None else (lambda: get(node))
+        return Measurement(
+            self.name,
+            self.address,
+            self.dtype,
+            read,
+            description=self.description,
+            unit=self.unit,
+            minimum=self.minimum,
+            maximum=self.maximum,
+            states=self.states,
+        )
 
 
 def param_address(param_id: int) -> int:
@@ -362,5 +403,5 @@ class MemoryMap:
                     "%s: %s = %g refused by %s: %s", self.module, obj.name, value, source, exc
                 )
                 return Err.OUT_OF_RANGE
-            LOG.info("%s: %s = %g (was %g) by %s", self.module, obj.name, value, old, source)
+            LOG.debug("%s: %s = %g (was %g) by %s", self.module, obj.name, value, old, source)
         return None
