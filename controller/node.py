@@ -18,6 +18,13 @@ own check; its deadline only lapses the request.
 
 Lockstep: a repeated sample (same counter, same values) is answered with the last command, not
 computed again, so the plant's re-sends keep the run deterministic; there is no deadline.
+
+XCP (controller/xcp_map.py): the node hosts a slave on XCP_CTRL_REQUEST/XCP_CTRL_RESPONSE. Its
+event channel 0 is the control step: after a step has sent its DAMPER_CMD (and recorded its hop
+time) the DAQ lists on the channel are sampled and sent, so measuring never delays a command.
+
+--trace FILE writes every control step as CSV (full float precision): its step number (the
+XCP measurement step_count), the sample's counter and values, the estimates and the duty.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ import argparse
 import threading
 import time
 from dataclasses import replace
+from typing import TextIO
 
 import can
 
@@ -39,9 +47,17 @@ from bench.contract.protocol import Page
 from bench.contract.signals import NodeState, SensorSample
 from bench.runtime.clock import MonotonicClock
 from bench.runtime.node import MAX_DRAIN_FRAMES, NodeBase
+from controller import xcp_map
 from controller.core import PARAM_FIELDS, ControllerCore, ControllerParams
 
 REQUEST_LAPSE_CYCLES = 10
+TRACE_HEADER = (
+    "step,counter,rx_ns,body_accel_mps2,wheel_accel_mps2,wheel_load_n,spring_travel_m,"
+    "body_velocity_mps,relative_velocity_mps,wheel_velocity_mps,wheel_load_lead_n,"
+    "wheel_load_request,duty_pct,active_law\n"
+)
+TRACE_FLUSH_S = 0.1
+"""The trace is flushed this often while the node runs (and at exit), so a reader sees it."""
 
 
 class ControllerNode(NodeBase):
@@ -55,6 +71,7 @@ class ControllerNode(NodeBase):
         bus: can.BusABC,
         params: ControllerParams | None = None,
         lockstep: bool = False,
+        trace: TextIO | None = None,
     ) -> None:
         super().__init__(db, bus, lockstep)
         sample_period_s = db.cycle_time_s(signals.SENS_ACCEL)
@@ -98,7 +115,17 @@ class ControllerNode(NodeBase):
         """True while a sensor frame misses its deadline: safe commands (0 %, hard)."""
         self.degraded_entries = 0
         self.safe_commands = 0
-        self._last_counter = 0
+        self.last_counter = 0
+        self.duty_pct = 0.0
+        """Duty of the last step (%), before the DBC quantization."""
+        self.sample = SensorSample(0.0, 0.0, 0.0, 0.0)
+        """The sample of the last step."""
+        self.last_hop_ns = 0
+        self.trace = trace
+        self._trace_flush_ns = 0
+        if trace is not None:
+            trace.write(TRACE_HEADER)
+        self.attach_xcp(xcp_map.SLAVE)
 
     def apply_strategy(self, name: str) -> None:
         self.core.set_strategy(name)
@@ -200,7 +227,7 @@ class ControllerNode(NodeBase):
         self.send(
             self.cmd.encode(
                 {
-                    "EchoSensorCounter": self._last_counter,
+                    "EchoSensorCounter": self.last_counter,
                     "PwmDuty": 0.0,
                     "Strategy": self.strategy_id,
                 }
@@ -227,19 +254,35 @@ class ControllerNode(NodeBase):
             return
         if self.external_request and rx_ns > self._request_deadline_ns:
             self.external_request = 0
-        duty = self.core.step(sample, None, self.external_request)
+        core = self.core
+        duty = core.step(sample, None, self.external_request)
         msg = self.cmd.encode(
             {"EchoSensorCounter": counter, "PwmDuty": duty, "Strategy": self.strategy_id}
         )
         self.send(msg)
         self._last_cmd = msg
-        self._last_counter = counter
+        self.last_counter = counter
         self._last_sample = (counter, sample)
+        self.sample = sample
+        self.duty_pct = duty
         self.samples += 1
         self.step_count += 1
         done_ns = self.clock.now_ns()
-        self.lateness.record(done_ns - rx_ns)
-        self.hop.record(done_ns - rx_ns)
+        hop_ns = done_ns - rx_ns
+        self.last_hop_ns = hop_ns
+        self.lateness.record(hop_ns)
+        self.hop.record(hop_ns)
+        # After the command: a DAQ list or the trace never delays it.
+        if self.xcp_daq:
+            self.xcp_event(xcp_map.EVENT_CONTROL_STEP, done_ns)
+        if self.trace is not None:
+            self.trace.write(
+                f"{self.step_count},{counter},{rx_ns},{sample.body_accel_mps2!r},"
+                f"{sample.wheel_accel_mps2!r},{sample.wheel_load_n!r},"
+                f"{sample.spring_travel_m!r},{core.body_velocity_mps!r},"
+                f"{core.relative_velocity_mps!r},{core.wheel_velocity_mps!r},"
+                f"{core.load_lead_n!r},{core.request!r},{duty!r},{core.active_law_id}\n"
+            )
 
     # -- loop -----------------------------------------------------------------------------
 
@@ -270,9 +313,14 @@ class ControllerNode(NodeBase):
                     if taken == MAX_DRAIN_FRAMES:  # then the loop again, even in a flood
                         break
                     msg = self.receive(0.0)
+                if self.trace is not None and now_ns >= self._trace_flush_ns:
+                    self.trace.flush()
+                    self._trace_flush_ns = now_ns + round(TRACE_FLUSH_S * 1e9)
         finally:
             self.state = NodeState.STOPPING
             self.send_status(page=Page.STATE)
+            if self.trace is not None:
+                self.trace.flush()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -280,6 +328,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = node_parser("controller", "Semi-active suspension controller node (skyhook, MiniMax, ...).")
     p.add_argument("--strategy", default="skyhook", help="control strategy (skyhook)")
+    p.add_argument("--trace", help="write every control step (estimates, duty) to this CSV file")
     return p
 
 
@@ -293,8 +342,14 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(
                 f"unknown strategy {args.strategy!r}; choose from {', '.join(db.strategy_ids)}"
             )
+        trace = None
+        if args.trace:
+            try:
+                trace = open(args.trace, "w", buffering=1 << 16)  # noqa: SIM115 - closed at exit
+            except OSError as exc:
+                raise ConfigError(f"cannot write trace {args.trace}: {exc.strerror}") from None
         return ControllerNode(
-            db, bus, ControllerParams(strategy=args.strategy), lockstep=args.lockstep
+            db, bus, ControllerParams(strategy=args.strategy), lockstep=args.lockstep, trace=trace
         )
 
     return run_node(parser, argv, build, emulator=False)

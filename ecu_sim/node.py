@@ -16,6 +16,10 @@ DAMPER_STATE after the last good command. It leaves fail-safe on the 5th good co
 Lockstep: each new DAMPER_CMD runs the driver's first tick of the period with it, publishes the
 DAMPER_STATE at once, then runs the remaining ticks of the period without a command (the
 schedule of bench.sim.loop). A repeated command (same counters) only re-sends the last state.
+
+XCP (ecu_sim/xcp_map.py): the node hosts a slave on XCP_ECU_REQUEST/XCP_ECU_RESPONSE, answered
+between ticks; its event channel 0 is each DAMPER_STATE publication (not a lockstep re-send),
+sampled right after the frame went out.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from bench.contract.e2e import E2EState
 from bench.contract.schedule import steps_per_period
 from bench.contract.signals import EcuFault, NodeState
 from bench.runtime.node import NodeBase
+from ecu_sim import xcp_map
 from ecu_sim.driver import EcuDriver, EcuParams
 
 FAULT_SIGNALS = {
@@ -73,6 +78,9 @@ class EcuNode(NodeBase):
         self._cmd_check = self.checkers[self.cmd_codec.frame_id]
         self._cmd_check.timeout_ns = round(self.driver.params.cmd_timeout_s * 1e9)
         self._start_ns: int | None = None
+        self.duty_pct = 0.0
+        """PwmDuty of the last DAMPER_CMD that passed its E2E check (%)."""
+        self.attach_xcp(xcp_map.SLAVE)
 
     def apply_param(self, name: str, value: float) -> None:
         self.driver.set_param(name, value)
@@ -112,6 +120,7 @@ class EcuNode(NodeBase):
         if state is E2EState.REPEATED:
             return key
         self._pending = (values["PwmDuty"], True)
+        self.duty_pct = values["PwmDuty"]
         self._pending_rx_ns = now_ns
         self.echo_cmd, self.echo_sensor = key
         self.strategy_id = int(values["Strategy"])
@@ -162,6 +171,8 @@ class EcuNode(NodeBase):
         self._step_driver(now_ns)
         if self.step_count % self.div == 0:
             self.publish_state()
+            if self.xcp_daq:
+                self.xcp_event(xcp_map.EVENT_STATE_PUBLISHED, self.clock.now_ns())
 
     def _run_lockstep(self, stop: threading.Event, max_steps: int | None) -> None:
         self.state = NodeState.WAIT_LOCKSTEP
@@ -183,6 +194,8 @@ class EcuNode(NodeBase):
             self._last_key = key
             self._step_driver(now_ns)
             self.publish_state()
+            if self.xcp_daq:
+                self.xcp_event(xcp_map.EVENT_STATE_PUBLISHED, clock.now_ns())
             for _ in range(self.div - 1):
                 self._step_driver(now_ns)
 
