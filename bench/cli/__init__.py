@@ -32,6 +32,7 @@ COMMANDS = (
     "params",
     "fault",
     "fmu",
+    "a2l",
 )
 """Subcommand modules in bench/cli, each with register(subparsers) and run(args) -> int."""
 

@@ -1,0 +1,65 @@
+"""`bench a2l -o FILE [--node CTRL|ECU]`: the A2L file of a node's XCP slave, for CANape, INCA,
+pyxcp or any A2L tool: MEASUREMENT, CHARACTERISTIC, COMPU_METHOD and IF_DATA XCP with
+XCP_ON_CAN (the ids of the node's XCP messages in the DBC, the DBC's bit rate), written from
+the same tables the node builds its slave from (controller/xcp_map.py, ecu_sim/xcp_map.py,
+bench.contract.params)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NODES = ("CTRL", "ECU")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from bench.runtime.args import positive_int
+
+    p = sub.add_parser(
+        "a2l",
+        help="write the A2L file of a node's XCP slave (controller or ECU)",
+        description="Write the A2L (ASAP2 1.7) of the XCP-on-CAN slave in the controller (CTRL, "
+        "default) or the ECU node: one CHARACTERISTIC per runtime parameter, one MEASUREMENT "
+        "per state variable, the event channels and the CAN ids of the DBC. Its EPK is the "
+        "string the running node returns for GET_ID type 5.",
+    )
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="FILE", help="A2L file")
+    p.add_argument(
+        "--node", type=str.upper, choices=NODES, default="CTRL", help="CTRL (default) or ECU"
+    )
+    p.add_argument("--dbc", help="DBC file (default: dbc/suspension.dbc or $BENCH_DBC)")
+    p.add_argument(
+        "--bitrate",
+        type=positive_int,
+        help="BAUDRATE in the A2L, bit/s (default: the DBC's Baudrate attribute)",
+    )
+    p.add_argument(
+        "--data-bitrate",
+        type=positive_int,
+        default=2_000_000,
+        help="CAN FD data-phase bit rate, when the DBC's XCP messages are FD (2000000)",
+    )
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from bench.contract.dbc import load_database
+    from bench.contract.errors import ConfigError
+    from bench.runtime.xcp_node import a2l_for
+
+    db = load_database(args.dbc)
+    if args.node == "CTRL":
+        from controller.xcp_map import SLAVE
+    else:
+        from ecu_sim.xcp_map import SLAVE
+    text = a2l_for(db, SLAVE, baudrate_bps=args.bitrate, data_baudrate_bps=args.data_bitrate)
+    try:
+        args.output.write_text(text, encoding="ascii")
+    except OSError as exc:
+        raise ConfigError(f"cannot write {args.output}: {exc.strerror or exc}") from None
+    print(
+        f"bench a2l: {args.output}: {SLAVE.module} ({SLAVE.a2l_name}), "
+        f"{text.count('/begin CHARACTERISTIC')} characteristics, "
+        f"{text.count('/begin MEASUREMENT')} measurements"
+    )
+    return 0
