@@ -24,6 +24,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from pyxcp.config import PyXCP, reset_application, set_application
+from pyxcp.daq_stim import DaqList, DaqOnlinePolicy
+from pyxcp.master import Master
+from pyxcp.types import Command, XcpResponseError, XcpTimeoutError
 from xcp_harness import (
     CALIBRATED,
     GAIN_ECHO_ADDRESS,
@@ -39,13 +43,6 @@ from xcp_harness import (
 from bench.contract.dbc import load_database
 from bench.runtime.bus import BusConfig, open_bus
 from bench.runtime.xcp_memory import float32, param_address
-
-pyxcp = pytest.importorskip("pyxcp")
-
-from pyxcp.config import PyXCP, reset_application, set_application  # noqa: E402
-from pyxcp.daq_stim import DaqList, DaqOnlinePolicy  # noqa: E402
-from pyxcp.master import Master  # noqa: E402
-from pyxcp.types import Command, XcpResponseError, XcpTimeoutError  # noqa: E402
 
 pytestmark = pytest.mark.xcp
 

@@ -4,11 +4,10 @@ response layouts read back with pyxcp's own parsers (pyxcp.types, construct)."""
 from __future__ import annotations
 
 import pytest
+import pyxcp.types as pyxcp_types
 
 from bench.contract import xcp
 from bench.contract.xcp import Cmd, Err, TimeUnit
-
-pyxcp_types = pytest.importorskip("pyxcp.types")
 
 
 def test_every_command_code_is_pyxcps() -> None:

@@ -8,7 +8,9 @@ import logging
 from pathlib import Path
 from typing import Any
 
+import pya2l
 import pytest
+from pya2l.api import inspect
 
 from bench.contract.dbc import load_database
 from bench.contract.params import PARAMS
@@ -23,9 +25,6 @@ from bench.runtime.xcp_memory import (
     param_address,
 )
 from bench.runtime.xcp_slave import EventChannel, SlaveConfig, XcpSlave
-
-pya2l = pytest.importorskip("pya2l")
-inspect = pytest.importorskip("pya2l.api.inspect")
 
 DB = load_database()
 STATES = {0: "HARD", 1: "SOFT", 2: "TRANSITION", 3: "FAILSAFE"}
