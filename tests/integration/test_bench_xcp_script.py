@@ -1,5 +1,6 @@
 """scripts/bench_xcp.py runs and writes its figures (the figures themselves are not asserted:
-they are this machine's)."""
+they are this machine's): the per-event part, and the rig part shortened to one pair of
+2-second windows (a real `bench up` without and with pyxcp's 10-signal DAQ list)."""
 
 from __future__ import annotations
 
@@ -15,8 +16,9 @@ def test_bench_xcp_quick_writes_valid_json(tmp_path: Path) -> None:
     out = tmp_path / "xcp.json"
     done = subprocess.run(
         [sys.executable, str(ROOT / "scripts" / "bench_xcp.py"), "--events", "400",
-         "--repeats", "1", "--json", str(out)],
-        capture_output=True, text=True, timeout=300, cwd=ROOT,
+         "--repeats", "1", "--pairs", "1", "--warmup", "1", "--window", "2",
+         "--json", str(out)],
+        capture_output=True, text=True, timeout=400, cwd=ROOT,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr[-3000:]
     result = json.loads(out.read_text())
@@ -31,3 +33,12 @@ def test_bench_xcp_quick_writes_valid_json(tmp_path: Path) -> None:
         assert result[name]["engine"]["median_us"] > 0
         assert result[name]["frames_sent_udp_multicast"]["median_us"] > 0
     assert result["controller_compute_udp_multicast"]["median_us"] > 0
+    rig = result["rig"]
+    assert [r["daq"] for r in rig["runs"]] == [False, True]
+    without, with_daq = rig["runs"]
+    assert without["daq_samples"] == 0 and without["xcp"]["requests"] == 0
+    # the list ran in the window: samples arrived and the controller sent DAQ packets
+    assert with_daq["daq_samples"] > 0 and with_daq["xcp"]["dtos"] > 0
+    assert with_daq["xcp"]["errors"] == 0
+    assert "plant_overruns" in rig["without"] and "plant_overruns" in rig["with"]
+    assert "ratio" in done.stdout
