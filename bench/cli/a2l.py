@@ -10,10 +10,14 @@ import argparse
 from pathlib import Path
 
 NODES = ("CTRL", "ECU")
+CLASSIC_BITRATE_BPS = (10_000, 1_000_000)
+"""The bit rates of classic CAN (ISO 11898): 10 kbit/s to 1 Mbit/s."""
+FD_DATA_BITRATE_BPS = (500_000, 12_000_000)
+"""CAN FD data-phase bit rates transceivers offer (up to 12 Mbit/s)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from bench.runtime.args import positive_int
+    from bench.runtime.args import bounded
 
     p = sub.add_parser(
         "a2l",
@@ -30,14 +34,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dbc", help="DBC file (default: dbc/suspension.dbc or $BENCH_DBC)")
     p.add_argument(
         "--bitrate",
-        type=positive_int,
-        help="BAUDRATE in the A2L, bit/s (default: the DBC's Baudrate attribute)",
+        type=bounded(*CLASSIC_BITRATE_BPS, "bit/s", integer=True),
+        help="BAUDRATE in the A2L, bit/s, 10000-1000000 (default: the DBC's Baudrate attribute)",
     )
     p.add_argument(
         "--data-bitrate",
-        type=positive_int,
+        type=bounded(*FD_DATA_BITRATE_BPS, "bit/s", integer=True),
         default=2_000_000,
-        help="CAN FD data-phase bit rate, when the DBC's XCP messages are FD (2000000)",
+        help="CAN FD data-phase bit rate, when the DBC's XCP messages are FD, 500000-12000000 "
+        "(2000000)",
     )
     p.set_defaults(run=run)
 
@@ -52,7 +57,12 @@ def run(args: argparse.Namespace) -> int:
         from controller.xcp_map import SLAVE
     else:
         from ecu_sim.xcp_map import SLAVE
-    text = a2l_for(db, SLAVE, baudrate_bps=args.bitrate, data_baudrate_bps=args.data_bitrate)
+    text = a2l_for(
+        db,
+        SLAVE,
+        baudrate_bps=None if args.bitrate is None else int(args.bitrate),
+        data_baudrate_bps=int(args.data_bitrate),
+    )
     try:
         args.output.write_text(text, encoding="ascii")
     except OSError as exc:

@@ -134,3 +134,25 @@ def test_bad_output_path_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert main(["a2l", "-o", str(tmp_path / "missing" / "x.a2l")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "bench a2l: error: cannot write" in err
+
+
+@pytest.mark.parametrize(
+    ("option", "value"),
+    [("--bitrate", "7"), ("--bitrate", "2000000"), ("--bitrate", "5e5"),
+     ("--data-bitrate", "20000000"), ("--node", "PLANT")],
+)  # fmt: skip
+def test_bad_options_are_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], option: str, value: str
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["a2l", "-o", str(tmp_path / "x.a2l"), option, value])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and option in err and "error" in err, err
+    assert not (tmp_path / "x.a2l").exists()
+
+
+def test_the_bit_rate_option_reaches_the_file(tmp_path: Path) -> None:
+    path = tmp_path / "x.a2l"
+    assert main(["a2l", "-o", str(path), "--bitrate", "250000"]) == 0  # the good twin
+    assert "BAUDRATE 250000" in path.read_text()
