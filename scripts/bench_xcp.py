@@ -60,6 +60,7 @@ from bench.contract.frames import frame_bits, frame_time_s  # noqa: E402
 from bench.contract.protocol import Command  # noqa: E402
 from bench.contract.signals import SensorSample  # noqa: E402
 from bench.contract.xcp import Cmd  # noqa: E402
+from bench.runtime.args import OneLineArgumentParser, bounded  # noqa: E402
 from bench.runtime.bus import BusConfig, open_bus  # noqa: E402
 from bench.runtime.xcp_can import XcpCanConfig, XcpOnCan  # noqa: E402
 from bench.runtime.xcp_memory import (  # noqa: E402
@@ -525,18 +526,37 @@ def print_bus(results: dict[str, Any], db: Any) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--window", type=float, default=20.0, help="rig: measured s per run (20)")
-    parser.add_argument("--warmup", type=float, default=3.0, help="rig: s before the window (3)")
-    parser.add_argument("--pairs", type=int, default=2, help="rig: pairs of runs, A B B A (2)")
+    parser = OneLineArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--window",
+        type=bounded(0, 3600, "s", low_open=True),
+        default=20.0,
+        help="rig: measured s per run (20)",
+    )
+    parser.add_argument(
+        "--warmup", type=bounded(0, 600, "s"), default=3.0, help="rig: s before the window (3)"
+    )
+    parser.add_argument(
+        "--pairs",
+        type=bounded(1, 50, integer=True),
+        default=2,
+        help="rig: pairs of runs, A B B A (2)",
+    )
     parser.add_argument("--no-rig", action="store_true", help="only the per-event figures")
     parser.add_argument("--no-micro", action="store_true", help="only the rig runs")
     parser.add_argument(
         "--node-arg", action="append", default=[], metavar="ARG",
         help="extra argument for every node, e.g. --node-arg=--rt-priority=10",
     )  # fmt: skip
-    parser.add_argument("--events", type=int, default=20_000, help="micro: events per run")
-    parser.add_argument("--repeats", type=int, default=3, help="micro: runs, best kept")
+    parser.add_argument(
+        "--events",
+        type=bounded(8, 10_000_000, integer=True),
+        default=20_000,
+        help="micro: events per run",
+    )
+    parser.add_argument(
+        "--repeats", type=bounded(1, 100, integer=True), default=3, help="micro: runs, best kept"
+    )
     parser.add_argument("--json", type=Path, default=REPO_ROOT / "bench-results" / "xcp.json")
     args = parser.parse_args(argv)
 
