@@ -276,3 +276,38 @@ def test_a2l_name_and_epk_do_not_need_a_node() -> None:
         assert build_slave(db, SLAVE).memory.epk == node.xcp.slave.memory.epk
     finally:
         bus.shutdown()
+
+
+def fd_dbc(tmp_path: Path) -> Path:
+    """The default DBC with the controller's XCP messages as 64-byte CAN FD frames."""
+    text = DEFAULT_DBC_PATH.read_text()
+    text = text.replace("BO_ 2016 XCP_CTRL_REQUEST: 8 BENCH", "BO_ 2016 XCP_CTRL_REQUEST: 64 BENCH")
+    text = text.replace("BO_ 2017 XCP_CTRL_RESPONSE: 8 CTRL", "BO_ 2017 XCP_CTRL_RESPONSE: 64 CTRL")
+    formats = ['"StandardCAN"', '"ExtendedCAN"', *['"reserved"'] * 12, '"StandardCAN_FD"']
+    text = text.replace(
+        'BA_DEF_ "BusType" STRING ;',
+        f'BA_DEF_ BO_ "VFrameFormat" ENUM {",".join(formats)};\nBA_DEF_ "BusType" STRING ;',
+    )
+    text = text.replace(
+        'BA_ "GenMsgSendType" BO_ 2016 2;',
+        'BA_ "GenMsgSendType" BO_ 2016 2;\nBA_ "VFrameFormat" BO_ 2016 14;\n'
+        'BA_ "VFrameFormat" BO_ 2017 14;',
+    )
+    path = tmp_path / "fd.dbc"
+    path.write_text(text)
+    return path
+
+
+def test_fd_messages_in_the_dbc_make_an_fd_slave(wire: Wire, tmp_path: Path) -> None:
+    db = load_database(fd_dbc(tmp_path))
+    node = ControllerNode(db, wire.bus)
+    assert node.xcp is not None and node.xcp.config.fd
+    assert node.xcp.slave.config.max_cto == node.xcp.slave.config.max_dto == 64
+    response = ok(node, wire, bytes((Cmd.CONNECT, 0)))
+    assert xcp.RES_CONNECT.unpack(response)[3:5] == (64, 64)
+    sent = node.xcp.frames_out
+    node.dispatch(request(0x7E0, bytes((Cmd.GET_STATUS,))), 0)
+    (frame,) = [m for m in wire.sent() if m.arbitration_id == 0x7E1]
+    assert frame.is_fd and node.xcp.frames_out == sent + 1
+    # the default DBC: classic (test_ids_and_limits_come_from_the_dbc), so the FD comes from it
+    assert not DB.message(signals.XCP_CTRL_RESPONSE).is_fd
