@@ -5,7 +5,8 @@
 controller's overruns within 10 % of a run without it"): real `bench up` runs on udp_multicast
 (hop limit 0, a random port each), alternately without and with a pyxcp master in this process
 measuring 10 float32 signals of the controller (estimates, duty, the sample's values) on its
-control-step event, i.e. at every control step, with timestamps. The controller is
+control-step event, i.e. at every control step (or every P-th with --prescaler P), with
+timestamps. The controller is
 event-driven: it has no ticks to overrun (its Overruns are always 0), so each run gives what
 the DAQ list can cost instead: the plant's overruns (its 1 kHz loop shares the two cores and
 the bus with the controller), the controller's hop time p99 (second sensor frame in ->
@@ -25,7 +26,7 @@ a channel nobody measures; and the DAQ's bus time at 500 kbit/s (FD 500 kbit/s /
 against the 2 ms event period, beside the DBC's own load.
 
 Writes JSON (--json, default bench-results/xcp.json) and prints tables.
-Usage: python scripts/bench_xcp.py [--window S] [--warmup S] [--pairs N] [--no-rig]
+Usage: python scripts/bench_xcp.py [--window S] [--warmup S] [--pairs N] [--prescaler P] [--no-rig]
        [--no-micro] [--node-arg=--rt-priority=10 ...] [--events N] [--repeats R] [--json PATH]
 """
 
@@ -52,6 +53,8 @@ from typing import Any
 REPO_ROOT = Path(__file__).resolve().parent.parent
 if str(REPO_ROOT) not in sys.path:
     sys.path.insert(0, str(REPO_ROOT))
+
+import can  # noqa: E402
 
 from bench.contract import signals, xcp  # noqa: E402
 from bench.contract.codec import FrameCodec  # noqa: E402
@@ -292,7 +295,7 @@ def own_cpu_s() -> float:
 class _Master:
     """pyxcp in this process, measuring the 10 signals on the controller's event 0."""
 
-    def __init__(self, config: Path, port: int) -> None:
+    def __init__(self, config: Path, port: int, prescaler: int = 1) -> None:
         from pyxcp.config import PyXCP, set_application
         from pyxcp.daq_stim import DaqList, DaqOnlinePolicy
         from pyxcp.master import Master
@@ -315,7 +318,7 @@ class _Master:
         set_application(app)
         address = {v.name: v.address for v in VARIABLES}
         measured = [(n, address[n], 0, "F32") for n in DAQ_SIGNALS]
-        self.policy = Count([DaqList("rig", 0, False, True, measured)])
+        self.policy = Count([DaqList("rig", 0, False, True, measured, prescaler=prescaler)])
         self.counter = Count
         self.bus = open_bus(BusConfig("udp_multicast", GROUP, {"port": port, "hop_limit": 0}))
         self.master = Master(
@@ -347,6 +350,56 @@ class _Master:
             reset_application()
 
 
+class _RawMaster:
+    """The same DAQ list set up by this script over the bench's bus (the request sequence pyxcp
+    sends, ODT 0 the timestamp and one float per further ODT), then left running with nobody
+    reading the DAQ frames: the slave's and the bus's share of the cost without a master
+    process competing for the two cores."""
+
+    def __init__(self, bus: Any, prescaler: int = 1) -> None:
+        self.bus = bus
+        self.prescaler = prescaler
+
+    def request(self, packet: bytes) -> bytes:
+        self.bus.send(can.Message(arbitration_id=0x7E0, data=packet, is_extended_id=False))
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline:
+            msg = self.bus.recv(0.1)
+            if msg is not None and msg.arbitration_id == 0x7E1 and msg.data[0] in (0xFF, 0xFE):
+                if msg.data[0] != 0xFF:
+                    raise SystemExit(f"bench_xcp: {packet.hex()} answered {bytes(msg.data).hex()}")
+                return bytes(msg.data)
+        raise SystemExit(f"bench_xcp: no answer to {packet.hex()}")
+
+    def start(self) -> None:
+        address = {v.name: v.address for v in VARIABLES}
+        ask = self.request
+        ask(bytes((Cmd.CONNECT, 0)))
+        ask(bytes((Cmd.FREE_DAQ,)))
+        ask(xcp.REQ_ALLOC_DAQ.pack(Cmd.ALLOC_DAQ, 1))
+        ask(xcp.REQ_ALLOC_ODT.pack(Cmd.ALLOC_ODT, 0, 1 + len(DAQ_SIGNALS)))
+        ask(xcp.REQ_ALLOC_ODT_ENTRY.pack(Cmd.ALLOC_ODT_ENTRY, 0, 0, 0))
+        for j in range(len(DAQ_SIGNALS)):
+            ask(xcp.REQ_ALLOC_ODT_ENTRY.pack(Cmd.ALLOC_ODT_ENTRY, 0, j + 1, 1))
+        for j, name in enumerate(DAQ_SIGNALS):
+            ask(xcp.REQ_SET_DAQ_PTR.pack(Cmd.SET_DAQ_PTR, 0, j + 1, 0))
+            ask(xcp.REQ_WRITE_DAQ.pack(Cmd.WRITE_DAQ, 0xFF, 4, 0, address[name]))
+        mode = xcp.REQ_SET_DAQ_LIST_MODE.pack(Cmd.SET_DAQ_LIST_MODE, 0x10, 0, 0, self.prescaler, 0)
+        ask(mode)
+        ask(xcp.REQ_START_STOP_DAQ_LIST.pack(Cmd.START_STOP_DAQ_LIST, 1, 0))
+
+    @property
+    def rows(self) -> int:
+        return 0  # nobody reads them: the controller's exit report counts what it sent
+
+    def close(self) -> None:
+        try:
+            self.request(bytes((Cmd.START_STOP_SYNCH, 0)))
+            self.request(bytes((Cmd.DISCONNECT,)))
+        except SystemExit as exc:  # the slave may be gone already: only the figures matter
+            print(f"  (raw master at the end: {exc})", file=sys.stderr)
+
+
 def rig_run(args: argparse.Namespace, db: Any, daq: bool, workdir: Path) -> dict[str, Any]:
     """One `bench up` run, with or without the DAQ list (module docstring, part 1)."""
     port = random.Random().randrange(40000, 60000)
@@ -375,7 +428,7 @@ def rig_run(args: argparse.Namespace, db: Any, daq: bool, workdir: Path) -> dict
 
     threading.Thread(target=read_stderr, daemon=True).start()
     bus = open_bus(BusConfig("udp_multicast", GROUP, {"port": port, "hop_limit": 0}))
-    master: _Master | None = None
+    master: _Master | _RawMaster | None = None
     try:
         if not seen.wait(120):
             raise SystemExit(f"bench_xcp: bench up did not start: {''.join(err_lines)[-800:]}")
@@ -389,7 +442,11 @@ def rig_run(args: argparse.Namespace, db: Any, daq: bool, workdir: Path) -> dict
         if heard != status:
             raise SystemExit("bench_xcp: not every node's heartbeat was heard")
         if daq:
-            master = _Master(pyxcp_config(workdir / "pyxcp_conf.py", port), port)
+            if args.master == "raw":
+                master = _RawMaster(bus, int(args.prescaler))
+            else:
+                config = pyxcp_config(workdir / "pyxcp_conf.py", port)
+                master = _Master(config, port, int(args.prescaler))
             master.start()
         time.sleep(args.warmup)
         bus.send(FrameCodec(db, signals.BENCH_CTRL).encode({"Command": int(Command.RESET_STATS)}))
@@ -449,6 +506,8 @@ def rig(args: argparse.Namespace, db: Any) -> dict[str, Any]:
         "warmup_s": args.warmup,
         "node_args": args.node_arg,
         "signals": list(DAQ_SIGNALS),
+        "prescaler": int(args.prescaler),
+        "master": args.master,
         "runs": runs,
         "without": aggregate([r for r in runs if not r["daq"]]),
         "with": aggregate([r for r in runs if r["daq"]]),
@@ -477,13 +536,21 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, float]:
     return out
 
 
+def every(prescaler: int) -> str:
+    if prescaler == 1:
+        return "at every control step (2 ms)"
+    return f"at every {prescaler}th control step ({2 * prescaler} ms, prescaler {prescaler})"
+
+
 def print_rig(result: dict[str, Any]) -> None:
     a, b = result["without"], result["with"]
     print(
         f"rig: bench up on udp_multicast, {len(result['runs'])} runs of {result['window_s']:g} s "
         f"(after {result['warmup_s']:g} s), a DAQ list of {len(result['signals'])} float32 "
-        "signals at every control step (2 ms) or none"
+        f"signals {every(result['prescaler'])} or none; master: "
+        + ("pyxcp in this process" if result["master"] == "pyxcp" else "none reading (raw setup)")
     )
+    due = 500 / result["prescaler"]
     print(f"  {'':34} {'without':>10} {'with DAQ':>10} {'ratio':>7}")
     rows = [
         ("plant overruns per run", "plant_overruns", ".0f"),
@@ -496,8 +563,8 @@ def print_rig(result: dict[str, Any]) -> None:
         ("CPU plant [s/s]", "cpu_plant_s_per_s", ".3f"),
         ("CPU ECU [s/s]", "cpu_ecu_s_per_s", ".3f"),
         ("CPU controller [s/s]", "cpu_ctrl_s_per_s", ".3f"),
-        ("CPU pyxcp master [s/s]", "master_cpu_s_per_s", ".3f"),
-        ("DAQ samples received per s (500 due)", "daq_samples_per_s", ".0f"),
+        ("CPU master (this script) [s/s]", "master_cpu_s_per_s", ".3f"),
+        (f"DAQ samples received per s ({due:g} due)", "daq_samples_per_s", ".0f"),
     ]
     for label, key, spec in rows:
         x, y = a.get(key, math.nan), b.get(key, math.nan)
@@ -541,6 +608,19 @@ def main(argv: list[str] | None = None) -> int:
         type=bounded(1, 50, integer=True),
         default=2,
         help="rig: pairs of runs, A B B A (2)",
+    )
+    parser.add_argument(
+        "--prescaler",
+        type=bounded(1, 255, integer=True),
+        default=1,
+        help="rig: the DAQ list's prescaler: 1 every control step (2 ms), 5 every 10 ms (1)",
+    )
+    parser.add_argument(
+        "--master",
+        choices=("pyxcp", "raw"),
+        default="pyxcp",
+        help="rig: pyxcp in this process receiving the DAQ list (default), or the list set up "
+        "over the bench's bus and left unread (the slave's cost without a master's CPU)",
     )
     parser.add_argument("--no-rig", action="store_true", help="only the per-event figures")
     parser.add_argument("--no-micro", action="store_true", help="only the rig runs")

@@ -42,3 +42,24 @@ def test_bench_xcp_quick_writes_valid_json(tmp_path: Path) -> None:
     assert with_daq["xcp"]["errors"] == 0
     assert "plant_overruns" in rig["without"] and "plant_overruns" in rig["with"]
     assert "ratio" in done.stdout
+
+
+def test_bench_xcp_raw_master_and_prescaler(tmp_path: Path) -> None:
+    """The list set up over the bench's bus and left unread, every 5th control step."""
+    out = tmp_path / "xcp.json"
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "bench_xcp.py"), "--no-micro", "--master", "raw",
+         "--prescaler", "5", "--pairs", "1", "--warmup", "1", "--window", "2",
+         "--json", str(out)],
+        capture_output=True, text=True, timeout=400, cwd=ROOT,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    rig = json.loads(out.read_text())["rig"]
+    assert (rig["master"], rig["prescaler"]) == ("raw", 5)
+    without, with_daq = rig["runs"]
+    assert without["xcp"]["dtos"] == 0
+    # 11 packets per sampled step; the controller steps at up to 500 Hz, a fifth sampled
+    steps_s = 1 + 2 + 60  # warm-up + window, and at most the rest of the run's duration
+    assert 0 < with_daq["xcp"]["dtos"] <= 11 * 100 * steps_s
+    assert with_daq["xcp"]["dtos"] % 11 == 0 and with_daq["xcp"]["errors"] == 0
+    assert "every 5th control step (10 ms, prescaler 5)" in done.stdout
