@@ -134,12 +134,14 @@ class ControllerNode(NodeBase):
         values = codec.decode(msg)
         if values is None:
             self.count_bad()
+            self.checkers[codec.frame_id].refuse()
             return None
         check, index = self._plausible[codec.frame_id]
         fed = index.feed(int(values["Counter"]), now_ns * 1e-9)
         sample_s = (index.index if fed is None else fed) * check.period_s
         if not check.check(values, sample_s):
             self.implausible += 1
+            self.checkers[codec.frame_id].refuse()  # a dropped frame does not meet the deadline
             return None
         return values
 

@@ -7,8 +7,10 @@ publishing a sample to receiving the DAMPER_STATE that echoes its counter.
 
 Receive check (real time): DAMPER_STATE goes through its E2E check (bench.contract.e2e); only OK
 frames are applied (a REPEATED one is no new data, CRC_ERROR and WRONG_SEQUENCE are counted and
-dropped). Deadline: when no OK DAMPER_STATE has arrived for RX_TIMEOUT_CYCLES = 10 of its cycle
-times (20 ms, checked every plant step), the plant flags it (NodeState DEGRADED, Flags bit 1,
+dropped), and of those only plausible ones (_plausible_state: currents in range, an echo of a
+recent sample; the others counted as implausible). Deadline: when no DAMPER_STATE has been
+applied for RX_TIMEOUT_CYCLES = 10 of its cycle times (20 ms, checked every plant step; a
+dropped one does not count), the plant flags it (NodeState DEGRADED, Flags bit 1,
 page 5 E2EState TIMEOUT) and applies fail-safe damping, 0 A = hard, from that step on; the next
 OK DAMPER_STATE ends it (RUN, its current applied at once).
 
@@ -123,6 +125,8 @@ class PlantNode(NodeBase):
         self.sample_counter = 0
         self._sent_ns = [0] * 16
         self._last_echo: int | None = None
+        self._rx_echo: int | None = None
+        """The echo of the last DAMPER_STATE received in range (acted on or not)."""
         self._answered: int | None = None
         self.trace = trace
         self.overrun_policy = overrun
@@ -161,14 +165,19 @@ class PlantNode(NodeBase):
 
     def _plausible_state(self, values: dict[str, float], now_ns: int) -> bool:
         """A DAMPER_STATE the plant may act on: its currents within the DBC's plausibility
-        limits, and an echo that is unchanged (an ECU holding its last command, as in
-        fail-safe; or the first state of the run) or names one of the samples this plant
-        published last. A foreign frame
-        that passed E2E by chance (1 in 1365) thus passes these too only rarely."""
+        limits, and an echo that names one of the samples this plant published last, or that
+        the state before it had too (an ECU holding its last command, as in fail-safe), or
+        the first state of the run. A foreign frame that passed E2E by chance (1 in 1365)
+        thus passes these too only rarely; late states (the delay fault) do not pass, except
+        when they are late by a whole counter period (16 samples, 32 ms at 2 ms: the 4-bit
+        echo then names the newest sample again; only the gap at the onset of such a delay
+        trips the deadline)."""
         if not self._state_plausibility.check(values, now_ns * 1e-9):
             return False
         echo = int(values["EchoSensorCounter"])
-        return self._last_echo is None or echo == self._last_echo or echo in self._published
+        held = echo == self._rx_echo
+        self._rx_echo = echo
+        return self._last_echo is None or held or echo in self._published
 
     def _on_damper_state(self, msg: can.Message, now_ns: int) -> None:
         state = self.check_e2e(msg, now_ns)
@@ -177,9 +186,11 @@ class PlantNode(NodeBase):
         values = self.state_codec.decode(msg)
         if values is None:
             self.count_bad()
+            self._state_check.refuse()
             return
         if not self._plausible_state(values, now_ns):
             self.implausible += 1
+            self._state_check.refuse()  # a dropped state does not meet the deadline
             return
         if self.failsafe_damping:
             self.failsafe_damping = False

@@ -63,9 +63,14 @@ from bench.runtime.receive import Receiver  # noqa: E402
 # the fault than its rate just before it, or a state that must be seen during the fault.
 FAULTS = [
     ("drop:SENS_ACCEL:0.3", "CTRL", "E2EWrongSequence", 3),
-    # 30 ms is 15 samples: the echoed counter then names no sample of the last four the plant
-    # published, so it drops the late states, misses its deadline and goes DEGRADED.
-    ("delay:DAMPER_STATE:30", "PLANT", "state:DEGRADED", 0),
+    # 12 ms is 6 samples: with the turnaround the echo names no sample of the last four the
+    # plant published, so it drops the late states, misses its deadline and goes DEGRADED.
+    ("delay:DAMPER_STATE:12", "PLANT", "state:DEGRADED", 0),
+    # 30 ms is 15 samples, 16-17 with the turnaround: the 4-bit echo names the newest sample
+    # again (a whole counter period late), so only the 30 ms gap at the onset is seen: one
+    # deadline miss (E2ETimeouts of DAMPER_STATE at the plant), one more than its background
+    # (the 10 s baseline may hold the timeout of the 12 ms delay before it: about 0.1 a second).
+    ("delay:DAMPER_STATE:30", "PLANT", "E2ETimeouts", 0.5),
     ("jitter:DAMPER_CMD:8", "ECU", "E2EWrongSequence", 3),
     ("freeze:DAMPER_CMD", "ECU", "state:FAILSAFE", 0),
     ("skip:SENS_LOAD_TRAVEL:5", "CTRL", "E2EWrongSequence", 50),
@@ -106,7 +111,7 @@ class Observation:
 
     status: dict[str, list[tuple[float, dict[str, float]]]] = field(default_factory=dict)
     damper: list[tuple[float, int, int]] = field(default_factory=list)
-    faults: list[tuple[float, int, int]] = field(default_factory=list)
+    faults: list[tuple[float, int, int, float]] = field(default_factory=list)
     flood: list[float] = field(default_factory=list)
     """Receive times of frames with the flood fault's id (0x000)."""
 
@@ -145,7 +150,12 @@ class Watcher(threading.Thread):
                     values = self._fault.decode(msg) if self._fault.crc_ok(msg) else None
                     if values is not None:
                         self.seen.faults.append(
-                            (now, int(values["FaultKind"]), int(values["FaultFrameId"]))
+                            (
+                                now,
+                                int(values["FaultKind"]),
+                                int(values["FaultFrameId"]),
+                                round(float(values["FaultAmount"]), 3),
+                            )
                         )
                     continue
                 if not self.screen.screens(msg):
@@ -192,8 +202,12 @@ def _rise(pages: list[tuple[float, dict[str, float]]], name: str, frame_id: int 
     return during, during - rate * span
 
 
-def _fault_keys(db: object) -> dict[tuple[int, int], tuple[str, str, str, float]]:
-    """(FaultKind, FaultFrameId) of each soak fault's BENCH_FAULT frame -> its entry."""
+FaultKey = tuple[int, int, float]
+
+
+def _fault_keys(db: object) -> dict[FaultKey, tuple[str, str, str, float]]:
+    """(FaultKind, FaultFrameId, FaultAmount) of each soak fault's BENCH_FAULT frame -> its
+    entry (the amount tells a delay of 12 ms from one of 30 ms)."""
     from bench.contract.faults import encode_fault, parse_fault_spec
 
     keys = {}
@@ -203,7 +217,8 @@ def _fault_keys(db: object) -> dict[tuple[int, int], tuple[str, str, str, float]
         values = db.db.decode_message(  # type: ignore[attr-defined]
             frame.arbitration_id, frame.data, decode_choices=False
         )
-        keys[(int(values["FaultKind"]), int(values["FaultFrameId"]))] = entry
+        key = (int(values["FaultKind"]), int(values["FaultFrameId"]))
+        keys[(*key, round(float(values["FaultAmount"]), 3))] = entry
     return keys
 
 
@@ -214,13 +229,13 @@ def judge_faults(seen: Observation, db: object, end_s: float) -> list[dict[str, 
 
     keys = _fault_keys(db)
     injections: list[tuple[float, float, tuple[str, str, str, float], int]] = []
-    last: dict[tuple[int, int], float] = {}
-    for t, kind, frame_id in seen.faults:
-        entry = keys.get((kind, frame_id))
-        if entry is None or t - last.get((kind, frame_id), -10.0) < 2.0:
+    last: dict[FaultKey, float] = {}
+    for t, kind, frame_id, amount in seen.faults:
+        entry = keys.get((kind, frame_id, amount))
+        if entry is None or t - last.get((kind, frame_id, amount), -10.0) < 2.0:
             continue
-        last[(kind, frame_id)] = t
-        ends = [u for u, k, f in seen.faults if u > t + 0.2 and (
+        last[(kind, frame_id, amount)] = t
+        ends = [u for u, k, f, _a in seen.faults if u > t + 0.2 and (
             (k == FaultKind.CLEAR and f in (frame_id, 0x7FF)) or
             (k == FaultKind.RESUME and kind == FaultKind.PAUSE and f == frame_id))]  # fmt: skip
         if kind == FaultKind.FLOOD:

@@ -105,6 +105,7 @@ class E2EChecker:
     """
 
     __slots__ = (
+        "_before_ok",
         "_in_timeout",
         "_last_counter",
         "_last_ok_ns",
@@ -147,6 +148,7 @@ class E2EChecker:
         self._in_timeout = False
         self._last_counter: int | None = None
         self._last_ok_ns: int | None = None
+        self._before_ok: tuple[int | None, bool] = (None, False)
         self.ok = 0
         self.repeated = 0
         self.wrong_sequence = 0
@@ -209,11 +211,21 @@ class E2EChecker:
                 return E2EState.WRONG_SEQUENCE
             self.lost += delta - 1
         self._last_counter = counter
+        self._before_ok = (self._last_ok_ns, self._in_timeout)
         self._last_ok_ns = now_ns
         self.ok += 1
         self._in_timeout = False
         self._last_state = E2EState.OK
         return E2EState.OK
+
+    def refuse(self) -> None:
+        """The receiver dropped the frame just checked OK for its content (a value out of its
+        plausible range, an echo of no recent sample): it does not feed the deadline. The
+        deadline runs on from the OK frame before it, and a TIMEOUT that frame ended holds.
+        Counters and the alive-counter sequence stay as checked. Only after an OK frame
+        (after any other state there is nothing to take back)."""
+        if self._last_state is E2EState.OK:
+            self._last_ok_ns, self._in_timeout = self._before_ok
 
     def poll(self, now_ns: int, since_ns: int | None = None) -> bool:
         """Apply the deadline at now_ns; True while in TIMEOUT.

@@ -87,6 +87,23 @@ def test_checker_deadline_from_start_without_any_frame() -> None:
     assert c.poll(20 * MS, since_ns=0)
 
 
+def test_a_refused_frame_does_not_feed_the_deadline() -> None:
+    c = checker()
+    msgs = frames(signals.DAMPER_CMD, {"PwmDuty": 10.0}, list(range(12)))
+    assert c.check(msgs[0].data, 0) is E2EState.OK
+    for i in range(1, 11):  # OK by E2E, every one dropped by its receiver for its content
+        assert c.check(msgs[i].data, i * 2 * MS) is E2EState.OK
+        c.refuse()
+    assert c.poll(20 * MS) and c.timeouts == 1  # 20 ms after the last frame acted on
+    assert c.check(msgs[11].data, 22 * MS) is E2EState.OK  # ends the timeout ...
+    c.refuse()
+    assert c.timed_out and c.poll(23 * MS) and c.timeouts == 1  # ... unless refused
+    assert c.check(msgs[11].data, 24 * MS) is E2EState.OK and not c.timed_out
+    assert c.check(msgs[11].data, 26 * MS) is E2EState.REPEATED
+    c.refuse()  # nothing to take back after REPEATED: the deadline runs from 24 ms
+    assert not c.poll(43 * MS) and c.poll(44 * MS) and c.timeouts == 2
+
+
 def test_grammar() -> None:
     spec = parse_fault_spec("drop:SENS_ACCEL:0.3@5s", DB)
     assert (spec.kind, spec.message, spec.amount, spec.at_s, spec.duration_s) == (
@@ -284,6 +301,30 @@ def test_controller_degrades_on_the_10th_sensor_cycle_and_commands_hard() -> Non
         listener.shutdown()
 
 
+def test_controller_degrades_when_its_sensor_frames_are_implausible() -> None:
+    """Frames that pass E2E but not the plausibility check (BodyAccel 65 m/s2, beyond its
+    60 m/s2 limit) are dropped and do not meet the deadline."""
+    bus, listener = virtual_pair()
+    try:
+        ctrl = ControllerNode(DB, bus, lockstep=False)
+        accel = Codec(DB, signals.SENS_ACCEL)
+        load = Codec(DB, signals.SENS_LOAD_TRAVEL)
+        degraded_at = None
+        for i in range(70):
+            t = i * 2 * MS
+            body = 0.1 if i < 50 else 65.0
+            ctrl.check_deadline(t)
+            if ctrl.degraded and degraded_at is None:
+                degraded_at = i
+            ctrl.on_frame(accel.encode({"BodyAccel": body, "WheelAccel": 0.0}, i % 16), t)
+            ctrl.on_frame(load.encode({"WheelLoad": 4000.0, "SpringTravel": 0.0}, i % 16), t)
+        assert ctrl.samples == 50 and ctrl.implausible == 20
+        assert degraded_at == 49 + 10 and ctrl.state is NodeState.DEGRADED
+    finally:
+        bus.shutdown()
+        listener.shutdown()
+
+
 def test_plant_applies_failsafe_damping_on_the_10th_state_cycle() -> None:
     bus, other = virtual_pair()
     try:
@@ -309,6 +350,55 @@ def test_plant_applies_failsafe_damping_on_the_10th_state_cycle() -> None:
     finally:
         bus.shutdown()
         other.shutdown()
+
+
+def run_plant_with_late_states(delay_samples: int, samples: int = 80) -> tuple[PlantNode, list]:
+    """A plant at its 1 ms step publishing a sample every 2 ms, answered 1 sample later by a
+    DAMPER_STATE (soft) echoing that sample; from sample 20 on the states come delay_samples
+    samples late (the delay fault on DAMPER_STATE). Returns the plant and per step its
+    (state, failsafe_damping)."""
+    bus, other = virtual_pair()
+    plant = PlantNode(DB, bus, make_road("sine:amp=0.01,freq=1.3"), sensors="ideal")
+    plant.state = NodeState.RUN
+    codec = Codec(DB, signals.DAMPER_STATE)
+    soft = {"Current": 1.6, "TargetCurrent": 1.6, "DamperState": int(DamperState.SOFT)}
+    due: dict[int, list[can.Message]] = {}
+    seen = []
+    try:
+        for step in range(2 * samples):
+            t = step * MS
+            if step % 2 == 0:
+                sample = step // 2
+                plant.publish_sample(t)
+                late = delay_samples if sample >= 20 else 0
+                state = codec.encode({**soft, "EchoSensorCounter": sample % 16}, sample % 16)
+                due.setdefault(step + 2 * (1 + late), []).append(state)
+            for msg in due.pop(step, []):
+                plant.dispatch(msg, t)
+            plant.check_deadline(t)
+            seen.append((plant.state, plant.failsafe_damping))
+    finally:
+        bus.shutdown()
+        other.shutdown()
+    return plant, seen
+
+
+def test_plant_drops_late_states_and_fails_safe_on_their_deadline() -> None:
+    plant, seen = run_plant_with_late_states(6)  # 12 ms: the echo is 7 samples old
+    first = next(i for i, (_s, fs) in enumerate(seen) if fs)
+    assert first == 2 * 19 + 2 + 20  # sample 19 answered at step 40, + 10 state cycles
+    assert all(fs for _s, fs in seen[first:])
+    assert seen[-1][0] is NodeState.DEGRADED and plant.current_a == 0.0
+    assert plant.implausible > 0 and plant._state_check.timeouts == 1
+
+
+def test_a_delay_of_one_counter_period_is_seen_only_at_its_onset() -> None:
+    """16 samples late, the 4-bit echo names the newest sample again (the counter's alias,
+    as with any 4-bit alive counter): only the 32 ms gap at the onset trips the deadline."""
+    plant, seen = run_plant_with_late_states(15)  # 30 ms: with the turnaround, 16 samples
+    degraded = [i for i, (_s, fs) in enumerate(seen) if fs]
+    assert degraded and degraded[0] == 2 * 19 + 2 + 20
+    assert seen[-1] == (NodeState.RUN, False) and plant._state_check.timeouts == 1
 
 
 def test_bench_fault_frame_is_applied_and_acknowledged() -> None:
