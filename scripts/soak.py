@@ -90,6 +90,7 @@ BASELINE_S = 10.0
 """A counter's rate before a fault is taken over at least this long (a rate over the fault's
 own 1-2 s is too noisy with hostile traffic and a loaded machine)."""
 GROUP = "239.192.77.1"
+XCP_REQUESTS = frozenset({"XCP_CTRL_REQUEST", "XCP_ECU_REQUEST"})
 
 
 def rss_kib(pid: int) -> int | None:
@@ -344,7 +345,10 @@ def main() -> int:
 
     def _hostile() -> None:
         db = watcher.db
-        traffic = HostileTraffic({m.frame_id: m.length for m in db.db.messages}, seed=1)
+        # Not the XCP request ids: a frame there is a calibration master's command (no CRC,
+        # no seed and key), and 1 random frame in 256 is a CONNECT.
+        frames = {m.frame_id: m.length for m in db.db.messages if m.name not in XCP_REQUESTS}
+        traffic = HostileTraffic(frames, seed=1)
         bus = can.Bus(interface="udp_multicast", channel=GROUP, port=port, hop_limit=0)
         try:
             while not hostile_stop.is_set():

@@ -26,8 +26,15 @@ DB = load_database()
 GROUP = "239.192.77.1"
 
 
-def _bench_frames() -> dict[int, int]:
-    return {m.frame_id: m.length for m in DB.db.messages}
+XCP_REQUESTS = frozenset({"XCP_CTRL_REQUEST", "XCP_ECU_REQUEST"})
+"""XCP command packets carry no CRC and no counter, and the slaves have no seed and key (see
+the README): a frame on a request id is a command from a calibration tool, 1 random frame in
+256 is a CONNECT, and what follows writes parameters or starts DAQ lists. A sender of those is
+a master controlling the bench, not traffic that must leave its figures alone."""
+
+
+def _bench_frames(without: frozenset[str] = frozenset()) -> dict[int, int]:
+    return {m.frame_id: m.length for m in DB.db.messages if m.name not in without}
 
 
 def _start(module: str, port: int, log: Path, *extra: str) -> subprocess.Popen[bytes]:
@@ -140,7 +147,7 @@ def test_bench_up_monitor_and_record_survive_and_the_summary_does_not_move(
             ]
             bus = can.Bus(interface="udp_multicast", channel=GROUP, port=port, hop_limit=0)
             try:
-                stats = HostileTraffic(_bench_frames(), seed=5).send(
+                stats = HostileTraffic(_bench_frames(without=XCP_REQUESTS), seed=5).send(
                     bus, 16_000, rate_hz=5_000.0, multicast=(GROUP, port)
                 )
             finally:

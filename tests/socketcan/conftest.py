@@ -279,9 +279,10 @@ def hostile_traffic(run: Run, procs: list[subprocess.Popen[bytes]]) -> None:
 
     from bench.contract.dbc import load_database
 
-    # BENCH_CTRL and BENCH_FAULT are commands with a CRC only (1 random frame in 256 passes):
-    # a sender that forges them is a bench controller, not hostile traffic.
-    commands = {"BENCH_CTRL", "BENCH_FAULT"}
+    # BENCH_CTRL and BENCH_FAULT are commands with a CRC only (1 random frame in 256 passes),
+    # XCP requests commands with none: a sender that forges them is a bench controller or a
+    # calibration master, not hostile traffic.
+    commands = {"BENCH_CTRL", "BENCH_FAULT", "XCP_CTRL_REQUEST", "XCP_ECU_REQUEST"}
     bench_ids = [m.frame_id for m in load_database().db.messages if m.name not in commands]
     sent: dict[str, int] = {"cansend": 0, "raw": 0}
     for fid in bench_ids:
