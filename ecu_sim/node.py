@@ -15,7 +15,9 @@ DAMPER_STATE after the last good command. It leaves fail-safe on the 5th good co
 
 Lockstep: each new DAMPER_CMD runs the driver's first tick of the period with it, publishes the
 DAMPER_STATE at once, then runs the remaining ticks of the period without a command (the
-schedule of bench.sim.loop). A repeated command (same counters) only re-sends the last state.
+schedule of bench.sim.loop). A repeated command (same counters) only re-sends the last state;
+one REPEATED by its counter but with another echo is a new command (a foreign frame that passed
+E2E took the counter first: the ECU stepped once with it, and now answers the controller).
 """
 
 from __future__ import annotations
@@ -109,8 +111,12 @@ class EcuNode(NodeBase):
             self.count_bad()
             return None
         key = (int(values["Counter"]), int(values["EchoSensorCounter"]))
-        if state is E2EState.REPEATED:
-            return key
+        if state is E2EState.REPEATED and key == self._last_key:
+            return key  # the controller re-sent its command for a re-sent sample
+        # Lockstep, a REPEATED command with another echo: the frame that took its counter
+        # first was not the controller's (a foreign frame that passed E2E); this one is the
+        # command for the plant's sample. Without it the ECU answered the foreign echo for
+        # ever and the lockstep run stood still.
         self._pending = (values["PwmDuty"], True)
         self._pending_rx_ns = now_ns
         self.echo_cmd, self.echo_sensor = key
@@ -173,18 +179,23 @@ class EcuNode(NodeBase):
             self.maybe_send_status(now_ns)
             if msg is None:
                 continue
-            key = self.on_frame(msg, now_ns)
-            if key is None:
-                continue
-            if key == self._last_key:  # the plant re-sent: answer again, do not step
-                self._pending = None
-                self.publish_state()
-                continue
-            self._last_key = key
-            self._step_driver(now_ns)
+            self.lockstep_frame(msg, now_ns)
+
+    def lockstep_frame(self, msg: can.Message, now_ns: int) -> None:
+        """Lockstep: a new command steps the driver one sensor period and answers it; the
+        command of a re-sent sample (same counters) is answered again without a step."""
+        key = self.on_frame(msg, now_ns)
+        if key is None:
+            return
+        if key == self._last_key:  # the plant re-sent: answer again, do not step
+            self._pending = None
             self.publish_state()
-            for _ in range(self.div - 1):
-                self._step_driver(now_ns)
+            return
+        self._last_key = key
+        self._step_driver(now_ns)
+        self.publish_state()
+        for _ in range(self.div - 1):
+            self._step_driver(now_ns)
 
 
 def build_parser() -> argparse.ArgumentParser:

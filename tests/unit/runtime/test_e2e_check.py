@@ -301,6 +301,41 @@ def test_controller_degrades_on_the_10th_sensor_cycle_and_commands_hard() -> Non
         listener.shutdown()
 
 
+def test_lockstep_ecu_answers_the_controller_after_a_foreign_command_took_its_counter() -> None:
+    """A foreign DAMPER_CMD that passes E2E with the counter the controller sends next (1 in
+    1365 random frames pass) must not hold the lockstep run: the controller's own command,
+    REPEATED by counter but with another echo, is answered with its echo."""
+    bus, listener = virtual_pair()
+    try:
+        ecu = EcuNode(DB, bus, lockstep=True)
+        cmd = Codec(DB, signals.DAMPER_CMD)
+        state = FrameCodec(DB, signals.DAMPER_STATE)
+
+        def answers() -> list[int]:
+            out = []
+            while (msg := listener.recv(0.0)) is not None:
+                if msg.arbitration_id == state.frame_id:
+                    out.append(int(state.decode(msg)["EchoSensorCounter"]))
+            return out
+
+        for i in range(3):
+            ecu.lockstep_frame(cmd.encode({"PwmDuty": 0.0, "EchoSensorCounter": i}, i), i)
+        assert answers() == [0, 1, 2]
+        foreign = cmd.encode({"PwmDuty": 77.0, "EchoSensorCounter": 9}, 3)
+        ecu.lockstep_frame(foreign, 3)
+        assert answers() == [9]
+        steps = ecu.step_count
+        own = cmd.encode({"PwmDuty": 0.0, "EchoSensorCounter": 3}, 3)
+        ecu.lockstep_frame(own, 4)
+        assert answers() == [3] and ecu.step_count > steps  # its command, applied
+        steps = ecu.step_count
+        ecu.lockstep_frame(own, 5)  # the plant re-sent its sample: answered, no step
+        assert answers() == [3] and ecu.step_count == steps
+    finally:
+        bus.shutdown()
+        listener.shutdown()
+
+
 def test_controller_degrades_when_its_sensor_frames_are_implausible() -> None:
     """Frames that pass E2E but not the plausibility check (BodyAccel 65 m/s2, beyond its
     60 m/s2 limit) are dropped and do not meet the deadline."""
