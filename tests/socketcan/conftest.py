@@ -31,8 +31,12 @@ CHANNEL = "vcan0"
 BUS_ARGS = ["--interface", "socketcan", "--channel", CHANNEL]
 STARTUP_S = float(os.environ.get("BENCH_SOCKETCAN_STARTUP_S", "240"))
 """Longest wait for node start-up (Python in the TCG guest is slow to start)."""
-RUN_S = 12.0
-"""Run time of each bench up run after all heartbeats, s."""
+RUN_S = 20.0
+"""Run time of each bench up run after all heartbeats, s. Under emulation the loop runs at a
+third to a half of its rate (measured in 12 s runs: the controller made 311-468 of its 1200
+steps, the plant 3101-4671 of 12000), and the counts the tests ask for (over 500 DAMPER_STATEs
+after settling, over 1000 decoded frames in the second half) came within 10 % of that; 20 s
+gives them room."""
 SLOW_CYCLE_MS = 10
 """The VM runs the loop messages every 10 ms instead of 2 ms (a DBC profile made with
 bench.contract.dbc.write_loop_profile): under software emulation Python is 10-30 times slower and
