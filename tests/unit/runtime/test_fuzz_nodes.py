@@ -1,11 +1,19 @@
-"""Fuzzing each node's receive path: 100,000 random frames per node (any id, the node's own
+"""The nodes' frame handlers under random frames: 100,000 per node (any id, the node's own
 included; DLC 0-8; random payloads; remote and error frames; wrong DLC for known ids; frames
-with a valid CRC and counter mixed in), fed straight into the node's receive dispatch.
+with a valid CRC and counter mixed in), fed straight into `NodeBase.dispatch`.
 
-No frame may raise; every frame of a message the node reads is accounted for by its E2E check
-(OK + repeated + wrong sequence + CRC + length errors), every other frame is counted as unknown
-or as an error frame, and the node's state stays consistent (valid NodeState, finite and
-in-range currents and plant states)."""
+What this covers, and only this: the dispatch by id, each handler's E2E check, decoding and
+plausibility screen, and the counters. No frame may raise; every frame of a message the node
+reads is accounted for by its E2E check (OK + repeated + wrong sequence + CRC + length errors),
+every other frame is counted as unknown or as an error frame (checked against an independent
+count), some frames of every checked message pass E2E and reach the node's value path, and the
+node's state stays consistent (valid NodeState, finite and in-range currents and plant states).
+
+What it does not cover: the receive path in front of dispatch (`bus.recv`, the node's drain,
+the transport's unpacking of datagrams, python-can's own checks). Frames here are well-formed
+`can.Message` objects that never crossed a transport; malformed datagrams and undeliverable
+frames on the real transport are tests/e2e/test_hostile_bus.py's subject (three node processes
+on udp_multicast under 24,000 hostile items)."""
 
 from __future__ import annotations
 
@@ -15,7 +23,6 @@ import uuid
 
 import can
 import numpy as np
-import pytest
 
 from bench.contract import signals
 from bench.contract.codec import FrameCodec
@@ -79,6 +86,12 @@ def check_accounting(node) -> None:  # type: ignore[no-untyped-def]
     assert node.state in tuple(NodeState)
     # Frames of ids the node reads that are not E2E-checked: BENCH_CTRL and BENCH_FAULT.
     assert e2e_frames + node.rx_unknown + node.rx_error_frames <= FRAMES
+    # Frames were seen, not only counted: each checked message got frames, and some passed
+    # E2E and went on to the node's value path. Measured: 434-1,810 OK frames of about 6,500
+    # per checked message in the 100,000. The generator is seeded, so these counts are fixed
+    # for the code: they move when the handlers do, not by luck.
+    for checker in node.checkers.values():
+        assert checker.frames > 0 and checker.ok > 0, checker.counts()
 
 
 def count_expected(rng_seed: int, ids: list[int], node) -> dict[str, int]:  # type: ignore[no-untyped-def]
@@ -114,15 +127,7 @@ def assert_counts(node, seed: int, ids: list[int]) -> None:  # type: ignore[no-u
     assert sum(c.crc_errors for c in node.checkers.values()) == expected["crc"]
 
 
-@pytest.fixture
-def ids_for():  # type: ignore[no-untyped-def]
-    def _ids(own: str) -> list[int]:
-        return KNOWN_IDS
-
-    return _ids
-
-
-def test_fuzz_plant_receive_path() -> None:
+def test_fuzz_plant_dispatch() -> None:
     seed = 11
     bus = virtual_bus()
     try:
@@ -139,11 +144,14 @@ def test_fuzz_plant_receive_path() -> None:
         assert np.all(np.isfinite(node.plant.x))
         assert 0.0 <= node.current_a <= 4.095
         assert node.failsafe_entries >= 1  # the deadline passed while only noise arrived
+        assert node.implausible > 0  # E2E-valid random states reached the plausibility screen
+        # ... and some passed it (measured: 1,810 OK, 1,783 implausible).
+        assert node.checkers[node.state_codec.frame_id].ok > node.implausible
     finally:
         bus.shutdown()
 
 
-def test_fuzz_ecu_receive_path() -> None:
+def test_fuzz_ecu_dispatch() -> None:
     seed = 12
     bus = virtual_bus()
     try:
@@ -163,11 +171,12 @@ def test_fuzz_ecu_receive_path() -> None:
         assert math.isfinite(status.target_current_a)
         assert node.state in (NodeState.RUN, NodeState.FAILSAFE)
         assert node.driver.commands_invalid > 0
+        assert node.driver.commands_ok > 0  # commands reached the driver (measured 122)
     finally:
         bus.shutdown()
 
 
-def test_fuzz_controller_receive_path() -> None:
+def test_fuzz_controller_dispatch() -> None:
     seed = 13
     bus = virtual_bus()
     listener = can.Bus(interface="virtual", channel=bus.channel_info, ignore_config=True)
@@ -184,6 +193,8 @@ def test_fuzz_controller_receive_path() -> None:
         assert_counts(node, seed, KNOWN_IDS)
         assert node.state in (NodeState.RUN, NodeState.DEGRADED)
         assert node.strategy_id in DB.strategy_ids.values()
+        assert node.implausible > 0  # E2E-valid random samples reached the plausibility screen
+        assert node.samples > 0  # complete samples reached the control law (measured 21)
         # Every command it sent is a valid DAMPER_CMD with an in-range duty.
         cmd = FrameCodec(DB, signals.DAMPER_CMD)
         seen = 0
