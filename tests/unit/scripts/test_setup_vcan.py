@@ -127,8 +127,12 @@ def _one_error_line(result: subprocess.CompletedProcess[str]) -> str:
 
 
 @pytest.mark.skipif(HOST_HAS_CAN, reason="this kernel has CAN; the no-CAN path cannot happen")
-@pytest.mark.skipif(shutil.which("ip") is None, reason="no ip command on this machine")
 def test_real_run_on_a_kernel_without_can_points_to_the_vm() -> None:
+    # `ip` is a test dependency (.ci/run installs iproute2), not a reason to skip: without it
+    # the script stops at its ip check and the no-CAN path this test is about never runs.
+    assert shutil.which("ip") is not None, (
+        "the ip command (Debian: iproute2) is a test dependency; .ci/run installs it"
+    )
     result = _run()
     assert result.returncode == EXIT_NO_CAN, result.stderr
     line = _one_error_line(result)
