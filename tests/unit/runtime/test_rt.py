@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 from collections.abc import Callable
+from typing import Any
 
 import pytest
 
@@ -158,11 +160,75 @@ def test_mlock_skipped_under_a_memlock_limit() -> None:
     assert "RLIMIT_MEMLOCK" in result.warnings[0]
 
 
-def test_success_is_reported_without_warnings() -> None:
-    plan = RtPlan(12, frozenset({1}), True, True, 20.0, 1)
-    result = apply_rt(plan, quiet_appliers(claim_spin_cpu=lambda _cpu: object()))
-    assert result.warnings == []
-    assert result.describe().startswith("SCHED_FIFO 12, cpus 1, spin 20 us, timer slack 1 ns")
+PROBE = r"""
+import json, os, sys
+from bench.runtime.rt import RtPlan, apply_rt
+priority, cpu, mlock, slack = json.loads(sys.argv[1])
+plan = RtPlan(priority, None if cpu is None else frozenset({cpu}), mlock, False, 20.0, slack)
+result = apply_rt(plan, name="probe")
+status = dict(line.split(":", 1) for line in open("/proc/self/status"))
+print(json.dumps({
+    "said": {"policy": result.policy, "priority": result.priority,
+             "cpus": None if result.cpus is None else sorted(result.cpus),
+             "mlocked": result.mlocked, "timer_slack_ns": result.timer_slack_ns},
+    "warnings": result.warnings, "describe": result.describe(),
+    "kernel": {"fifo": os.sched_getscheduler(0) == os.SCHED_FIFO,
+               "priority": os.sched_getparam(0).sched_priority,
+               "cpus": sorted(os.sched_getaffinity(0)),
+               "locked_kb": int(status["VmLck"].split()[0]),
+               "timer_slack_ns": int(open("/proc/self/timerslack_ns").read())},
+}))
+"""
+
+
+def probe(priority: int | None, cpu: int | None, mlock: bool, slack: int | None) -> dict[str, Any]:
+    """apply_rt with the real system calls in a fresh process, and what the kernel then says
+    about that process (sched_getscheduler, sched_getaffinity, VmLck, timerslack_ns)."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[3]
+    done = subprocess.run(
+        [sys.executable, "-c", PROBE, json.dumps([priority, cpu, mlock, slack])],
+        capture_output=True, text=True, timeout=60, cwd=root, check=True,
+    )  # fmt: skip
+    return json.loads(done.stdout.splitlines()[-1])  # type: ignore[no-any-return]
+
+
+def test_what_apply_rt_reports_is_what_the_kernel_has() -> None:
+    """The real system calls, read back from the kernel: each setting is either in force and
+    reported, or refused with its one warning and not reported; never reported and absent.
+    (As root here every setting is granted; where SCHED_FIFO or mlock is refused the warning
+    branch is the one checked.)"""
+    got = probe(priority=5, cpu=0, mlock=True, slack=1)
+    said, kernel, warnings = got["said"], got["kernel"], " ".join(got["warnings"])
+    if said["policy"] == "SCHED_FIFO":
+        assert kernel["fifo"] and kernel["priority"] == said["priority"] == 5
+        assert got["describe"].startswith("SCHED_FIFO 5, cpus 0, spin 20 us")
+    else:
+        assert not kernel["fifo"] and "SCHED_FIFO 5 refused" in warnings
+    if said["cpus"] == [0]:
+        assert kernel["cpus"] == [0]
+    else:
+        assert kernel["cpus"] != [0] and "--cpu 0 refused" in warnings
+    if said["mlocked"]:
+        assert kernel["locked_kb"] > 1000  # the interpreter's resident pages are locked
+    else:
+        assert kernel["locked_kb"] == 0 and "--mlock" in warnings
+    # A SCHED_FIFO task has no timer slack at all (the kernel reports 0); otherwise 1 ns.
+    assert said["timer_slack_ns"] == 1
+    assert kernel["timer_slack_ns"] == (0 if kernel["fifo"] else 1)
+
+
+def test_auto_on_two_cpus_sets_only_the_timer_slack_in_the_kernel() -> None:
+    got = probe(priority=None, cpu=None, mlock=False, slack=1)
+    kernel = got["kernel"]
+    assert got["warnings"] == [] and got["said"]["timer_slack_ns"] == 1
+    assert kernel["timer_slack_ns"] == 1  # the default slack of a normal thread is 50,000 ns
+    assert not kernel["fifo"] and kernel["locked_kb"] == 0
+    assert len(kernel["cpus"]) == len(os.sched_getaffinity(0))
 
 
 def test_two_spinning_nodes_never_share_a_pinned_cpu() -> None:
