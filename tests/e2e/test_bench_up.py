@@ -41,6 +41,22 @@ def decode(msg: can.Message) -> dict[str, float]:
     return DB.db.decode_message(msg.arbitration_id, msg.data, decode_choices=False)  # type: ignore[return-value]
 
 
+RATE_REL = 0.025
+"""Each cyclic message's steady-state rate in the recording against the DBC's cycle time (was
+10 %). Measured, 3 runs on 2 loaded cores: within 0.03 % for every message in two runs; in the
+third SENS_ACCEL and SENS_LOAD_TRAVEL 1.14 % slow and DAMPER_CMD 0.35 % (samples lost to a
+stall: after more than 20 overdue ticks the nodes drop the rest, as documented). Margin 2.2x
+over that worst run; a sender dropping 5 % of its frames, or running at 2.1 instead of 2 ms,
+fails."""
+
+
+def ctrl_strategies(frames: list[can.Message]) -> list[int]:
+    """The strategy the controller reports in its status page 2 (CTRL_STATUS), in order."""
+    fid = DB.message("CTRL_STATUS").frame_id
+    pages = (decode(m) for m in frames if m.arbitration_id == fid)
+    return [int(v["Strategy"]) for v in pages if int(v["Page"]) == 2]
+
+
 def test_bench_up_closed_loop_rates_and_summary(tmp_path: Path, bus_args: list[str]) -> None:
     log = tmp_path / "run.log"
     result = run_bench(
@@ -64,7 +80,7 @@ def test_bench_up_closed_loop_rates_and_summary(tmp_path: Path, bus_args: list[s
         span = window.max() - window.min()
         rate = (len(window) - 1) / span
         expected = 1000.0 / message.cycle_time
-        assert rate == pytest.approx(expected, rel=0.10), message.name
+        assert rate == pytest.approx(expected, rel=RATE_REL), (message.name, rate, expected)
     truth = by_name["PLANT_TRUTH"]
     assert abs(len(truth) - len(by_name["SENS_ACCEL"])) < 5  # one per sample when asked for
     # Closed loop: commands answer samples and the damper moves between its states.
@@ -149,22 +165,36 @@ def test_lockstep_equals_sil_sample_for_sample(
     np.testing.assert_array_equal(got["current_a"], sil.current_a)
 
 
+LIVE_VS_SIL_REL = 0.01
+"""Real time against SIL, RMS body acceleration and wheel-load std of the default scenario
+(skyhook, 1.3 Hz; was 5 %). Measured, 3 runs on 2 loaded cores (plant overruns 9-13 %):
+0.11-0.18 % (body) and 0.10-0.17 % (wheel load) (issue 16 cites 0.034 %). Margin 5.7x
+over the worst run. The nearest wrong strategy, passive_hard, differs from skyhook here by
+2.9 % (body) and 2.5 % (wheel load) in SIL and fails; "switching" gives skyhook's figures
+exactly in this scenario, which is why the strategy is also read back from CTRL_STATUS."""
+
+
 def test_real_time_run_stays_close_to_sil(tmp_path: Path, bus_args: list[str]) -> None:
-    trace = tmp_path / "trace.csv"
+    trace, log = tmp_path / "trace.csv", tmp_path / "run.log"
     result = run_bench(
-        ["up", "--duration", "20", "--quiet", "--trace", str(trace), "--log-dir", str(tmp_path),
-         *bus_args]
+        ["up", "--duration", "20", "--quiet", "--trace", str(trace), "--record", str(log),
+         "--log-dir", str(tmp_path), *bus_args]
     )  # fmt: skip
     assert result.returncode == 0, result.stderr + result.stdout
+    # The strategy the rig ran, read back from the controller's status: skyhook all along.
+    # (Needed besides the figures: in this scenario "switching" gives skyhook's figures
+    # exactly, as its MiniMax threshold is never reached.)
+    strategies = ctrl_strategies(read_log(log))
+    assert len(strategies) >= 15, strategies  # page 2 comes every 0.8 s
+    assert set(strategies) == {DB.strategy_ids["skyhook"]}, strategies
     got = np.genfromtxt(trace, delimiter=",", names=True)
     live = compute_metrics(
         got["time_s"], got["body_accel_mps2"], got["wheel_load_n"], got["spring_travel_m"],
         got["current_a"], 4031.91, 3.0,
     )  # fmt: skip
     sil = run_sil(SilConfig(duration_s=len(got) / 1000.0, settle_s=3.0), "skyhook").metrics
-    # README, "Real time against SIL": within 5 % (measured: 0.01-0.5 %).
-    assert live["body_accel_rms_mps2"] == pytest.approx(sil["body_accel_rms_mps2"], rel=0.05)
-    assert live["wheel_load_std_n"] == pytest.approx(sil["wheel_load_std_n"], rel=0.05)
+    for key in ("body_accel_rms_mps2", "wheel_load_std_n"):
+        assert live[key] == pytest.approx(sil[key], rel=LIVE_VS_SIL_REL), (key, live[key], sil[key])
 
 
 def test_killed_controller_is_reported_and_ecu_fails_safe(
