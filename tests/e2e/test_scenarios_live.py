@@ -11,19 +11,28 @@ from pathlib import Path
 
 import pytest
 
+from bench.analysis.loading import load_runs
 from bench.analysis.runs import run_from_sil
 from bench.analysis.segments import segments
+from bench.contract.dbc import load_database
 from bench.scenario.format import load_scenario
 from bench.scenario.runner import run_scenario_sil
 from tests.e2e.conftest import ROOT, run_bench, start_bench, wait_until_up
 
 pytestmark = pytest.mark.e2e
+DB = load_database()
 
-LIVE_VS_SIL_REL = 0.05
-"""Stated tolerance of the live report against SIL per segment, for RMS and Wk RMS body
-acceleration and wheel-load std (measured 0.1-0.4 % on a quiet host, 2-3 % on one loaded
-several times over, where stalled processes make the ECU time out now and then; spring travel,
-which hard fail-safe episodes shrink most, is not compared)."""
+LIVE_VS_SIL_REL = {"skyhook": 0.025, "minimax": 0.045}
+"""Tolerance of the live report against SIL per segment, for RMS and Wk RMS body acceleration
+and wheel-load std (spring travel, which hard fail-safe episodes shrink most, is not compared);
+was 5 % for both. Measured, 3 runs on 2 loaded cores (no fail-safe in any): skyhook within
+0.26 % (RMS), 1.11 % (Wk RMS), 0.47 % (wheel load); MiniMax within 2.67 %, 2.75 % and 2.39 %
+(one run 2.4-2.7 % low, two 0.5-1.3 % high). Margins: 2.25x and 1.6x over the worst run.
+Nearest wrong behaviour in SIL: in the skyhook segment passive_hard, 6.6 % off in Wk RMS
+(2.3 % RMS, 2.0 % wheel load), fails; in the MiniMax segment the minimax.lead_s change not
+applied, 6.0-6.5 % off in all three, fails. The hybrid strategy comes within 3.9 % of MiniMax
+(0.4-0.5 % in two figures) and would pass these figures: the strategy read back from
+CTRL_STATUS is what catches it."""
 
 
 def test_live_scenario_report_agrees_with_sil(tmp_path: Path, bus_args: list[str]) -> None:
@@ -53,10 +62,24 @@ def test_live_scenario_report_agrees_with_sil(tmp_path: Path, bus_args: list[str
         for key in ("body_accel_rms_mps2", "body_accel_wk_rms_mps2", "wheel_load_std_n"):
             got = live[strategy]["metrics"][key]
             want = sil[strategy].metrics[key]
-            assert got == pytest.approx(want, rel=LIVE_VS_SIL_REL), (
+            assert got == pytest.approx(want, rel=LIVE_VS_SIL_REL[strategy]), (
                 strategy, key, got, want, f"ECU fail-safe {failsafe:.1%} of the live segment"
             )  # fmt: skip
     assert (out / "report.md").exists() and (out / "psd_body_accel.png").exists()
+
+    # The strategy read back from the controller's own status (CTRL_STATUS page 2, every
+    # 0.8 s), not from the commands the report's segments come from: skyhook, then MiniMax,
+    # switched at plant time 7 s (the pages bracket the switch).
+    (recording,) = load_runs(out / "run.log")[0]
+    pages = [(t, int(v["Strategy"])) for t, v in recording.status["CTRL"] if int(v["Page"]) == 2]
+    names = {i: n for n, i in DB.strategy_ids.items()}
+    order = [
+        names.get(sid, sid) for i, (_, sid) in enumerate(pages) if i == 0 or pages[i - 1][1] != sid
+    ]
+    assert order == ["skyhook", "minimax"], pages
+    last_skyhook = max(t for t, sid in pages if sid == DB.strategy_ids["skyhook"])
+    first_minimax = min(t for t, sid in pages if sid == DB.strategy_ids["minimax"])
+    assert last_skyhook <= 7.15 and first_minimax >= 6.85, (last_skyhook, first_minimax)
 
 
 def test_params_save_load_round_trip_is_recorded(tmp_path: Path, bus_args: list[str]) -> None:
