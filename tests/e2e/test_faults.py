@@ -11,12 +11,11 @@ Reaction times are counted in frames of the recording, not in wall time: the ECU
 DAMPER_STATE every second tick of its own clock, so "fail-safe on the 20th tick without a good
 command" is at most the 11th DAMPER_STATE after the last good DAMPER_CMD (plus SLACK frames for
 when the ECU receives that command). The controller's deadline runs on wall time; its reaction
-is counted in SENS_LOAD_TRAVEL frames (the plant keeps sending them), with a larger slack for
-the scheduling of a loaded host (CTRL_SLACK_CYCLES, environment BENCH_TEST_CTRL_SLACK)."""
+is counted in SENS_LOAD_TRAVEL frames (the plant keeps sending them), within CTRL_SLACK_CYCLES
+of the 10 the deadline takes (set from measured runs, below)."""
 
 from __future__ import annotations
 
-import os
 from collections import defaultdict
 from dataclasses import dataclass
 
@@ -34,7 +33,13 @@ pytestmark = pytest.mark.e2e
 DB = load_database()
 ID = {m.name: m.frame_id for m in DB.db.messages}
 SLACK = 2
-CTRL_SLACK_CYCLES = int(os.environ.get("BENCH_TEST_CTRL_SLACK", "40"))
+CTRL_SLACK_CYCLES = 9
+"""The controller's reaction, in SENS_LOAD_TRAVEL frames from the last good sensor frame to
+the first safe command, may exceed the deadline's 10 cycles by this many (was 40, or more from
+an environment variable). Measured, 3 runs x 2 faults on 2 loaded cores: 11, 11, 11, 10, 11
+and 17 cycles (20.3-21.4 ms; the 17: 29.3 ms, a stall of the loaded host). Bound 19: 2 cycles
+over the worst run, and below the 21 of a deadline 10 cycles late (40 ms), which fails. (The
+ECU's reaction, SLACK above: measured 9-11 DAMPER_STATE frames in the same runs, bound 13.)"""
 FAILSAFE, HARD, SOFT = 3, 0, 1
 
 # (spec, what it is about); 1 s each, 2.5 s apart, from 2 s after every node is up.
@@ -251,7 +256,7 @@ def test_controller_flags_missing_sensors_and_commands_hard(
     first_safe = next(f for f in cmds if f.values["PwmDuty"] == 0.0)
     last_good = last_good_before(run, message, first_safe.t)
     cycles = len(run.of("SENS_LOAD_TRAVEL", last_good, first_safe.t))
-    assert cycles <= 10 + CTRL_SLACK_CYCLES, cycles
+    assert cycles <= 10 + CTRL_SLACK_CYCLES, (message, cycles)
     late = [f for f in cmds if f.t > first_safe.t + 0.1]
     assert late and all(f.values["PwmDuty"] == 0.0 for f in late)  # holds hard
     hard = run.of("DAMPER_STATE", t_on + 0.3, t_off)
