@@ -78,6 +78,10 @@ def test_bench_up_steps_the_c_fmu_in_real_time(
     sens = _frames(log, "SENS_ACCEL")
     times = np.array([m.timestamp for m in sens])
     window = times[(times > times[0] + 1.0) & (times < times[-1] - 0.5)]
+    # Kept at 10 %: measured 3 runs on 2 loaded cores, 0.002 %, 0.05 % and 5.3 % slow (the FMU
+    # plant, 2.5x the built-in one's cost per step, fell behind by more than the 20-tick
+    # catch-up); margin 1.9x over that run. This bound does not tell a 5 % frame drop; the
+    # built-in plant's rates are checked at 2.5 % in test_bench_up.py.
     assert (len(window) - 1) / (window[-1] - window[0]) == pytest.approx(500.0, rel=0.1)
     loads = [_decode(m)["WheelLoad"] for m in _frames(log, "SENS_LOAD_TRAVEL")[-1000:]]
     assert 3000 < min(loads) < max(loads) < 5000  # the 1 cm sine around the static 4032 N
