@@ -353,6 +353,10 @@ esac
     fi
   done
   printf 'export BENCH_VCAN_VM=1\n'
+  # /tmp shared over 9p (the command lives under it): 9p cannot read a file that was opened and
+  # then unlinked, as pytest's output capture and tempfile.TemporaryFile do (FileNotFoundError
+  # once a test writes to its captured stdout). Temporary files go to the guest's tmpfs.
+  [ "$guest_tmp" = 1 ] || printf 'export TMPDIR=/dev/shm\n'
   printf 'exec'
   printf ' %q' "$@"
   printf '\n'
