@@ -32,6 +32,11 @@ def wait_for(path: Path, pattern: str, timeout_s: float = 90.0) -> re.Match[str]
     raise AssertionError(f"{pattern!r} not in {path.read_text()}")
 
 
+IN_FLIGHT_S = 0.05
+"""A command may still be on its way when the kill marker is recorded (sent between the marker
+and the SIGKILL); later ones can only come from the restarted controller."""
+
+
 def test_restart_on_failure_bounded_and_ecu_holds_failsafe(
     tmp_path: Path, bus_args: list[str]
 ) -> None:
@@ -76,7 +81,17 @@ def test_restart_on_failure_bounded_and_ecu_holds_failsafe(
     plant_status = DB.message("PLANT_STATUS").frame_id
     after = [f for f in frames if f.timestamp > kill.timestamp]
     # The ECU fails safe after the kill and holds it while no command comes.
-    first_cmd = next(i for i, f in enumerate(after) if f.arbitration_id == cmd_id)
+    # bench up sends the marker, then the SIGKILL: a command the controller sent in between may
+    # follow the marker (seen once: 38 us after it). At most one such, within IN_FLIGHT_S.
+    in_flight = [
+        f for f in after
+        if f.arbitration_id == cmd_id and f.timestamp - kill.timestamp <= IN_FLIGHT_S
+    ]  # fmt: skip
+    assert len(in_flight) <= 1, [f.timestamp - kill.timestamp for f in in_flight]
+    first_cmd = next(
+        i for i, f in enumerate(after)
+        if f.arbitration_id == cmd_id and f.timestamp - kill.timestamp > IN_FLIGHT_S
+    )  # fmt: skip
     gap = after[first_cmd].timestamp - kill.timestamp
     assert gap > 0.5  # the restart took its backoff and start-up time
     states = [
