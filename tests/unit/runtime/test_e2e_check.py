@@ -151,7 +151,6 @@ def test_tx_faults_each_kind() -> None:
         return out
 
     assert run(FaultKind.DROP, 1.0) == []
-    assert 5 < len(run(FaultKind.DROP, 0.5)) < 35
     assert {frame_counter(m.data) for m in run(FaultKind.FREEZE_COUNTER)} == {0}
     skipped = [frame_counter(m.data) for m in run(FaultKind.SKIP_COUNTER, 4)]
     assert all((b - a) % 16 == 5 for a, b in itertools.pairwise(skipped))
@@ -178,6 +177,31 @@ def test_tx_faults_each_kind() -> None:
     assert not tx.set_fault(FaultKind.DROP, 0x120, 0, 1.0)  # not an own frame
     assert not tx.set_fault(FaultKind.DELAY, fid, 0, float("nan"))
     assert not tx.set_fault(FaultKind.DELAY, fid, 0, 1e9)
+
+
+@pytest.mark.parametrize("kind", [FaultKind.DROP, FaultKind.CORRUPT_CRC])
+@pytest.mark.parametrize("share", [0.05, 0.5, 0.9])
+def test_a_share_of_frames_is_faulted_at_that_share(kind: FaultKind, share: float) -> None:
+    """drop and corrupt with a share: the faulted fraction of 20000 frames is the share within
+    5 binomial standard deviations (at 0.5: +-0.018; the old check, 5 < kept < 35 of 40,
+    passed anything from 12 % to 88 %). A share applied as 1 - share, or every other frame
+    regardless of the share, fails; the counters report exactly the faulted frames."""
+    codec = Codec(DB, signals.DAMPER_CMD)
+    tx = TxFaults(DB, {codec.frame_id}, seed=7)
+    assert tx.set_fault(kind, codec.frame_id, 0, share)
+    n = 20000
+    out: list[can.Message] = []
+    for c in range(n):
+        out += tx.apply(codec.encode({"PwmDuty": 60.0}, c % 16))
+    if kind is FaultKind.DROP:
+        faulted = n - len(out)
+        assert tx.dropped == faulted and tx.corrupted == 0
+    else:
+        assert len(out) == n
+        faulted = sum(not codec.crc_ok(m) for m in out)
+        assert tx.corrupted == faulted and tx.dropped == 0
+    sigma = (share * (1 - share) / n) ** 0.5
+    assert abs(faulted / n - share) < 5 * sigma, (faulted / n, share)
 
 
 def test_a_changed_fd_frame_stays_an_fd_frame() -> None:
