@@ -542,6 +542,11 @@ class NodeBase:
             "rx_implausible": self.implausible,
             "tx_errors": self.tx_errors,
             "e2e": {c.name: c.counts() for c in self.checkers.values()},
+            "injected": {
+                "dropped": self.tx_faults.dropped,
+                "corrupted": self.tx_faults.corrupted,
+                "delayed": self.tx_faults.delayed,
+            },
             "param_changes": dict(self.param_changes),
             "xcp": None if self.xcp is None else self.xcp.totals(),
         }

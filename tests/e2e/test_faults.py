@@ -16,6 +16,7 @@ of the 10 the deadline takes (set from measured runs, below)."""
 
 from __future__ import annotations
 
+import json
 from collections import defaultdict
 from dataclasses import dataclass
 
@@ -25,8 +26,9 @@ import pytest
 
 from bench.contract import signals
 from bench.contract.dbc import load_database
-from bench.contract.e2e import E2EChecker, E2EState
+from bench.contract.e2e import E2EChecker, E2EState, crc_ok
 from bench.contract.faults import FaultKind
+from bench.runtime.node import RX_TIMEOUT_CYCLES
 from tests.e2e.conftest import one_line_error, run_bench
 
 pytestmark = pytest.mark.e2e
@@ -73,6 +75,8 @@ class Run:
     faults: list[Frame]
     trace: np.ndarray
     stdout: str
+    totals: dict[str, dict]  # type: ignore[type-arg]
+    """Each node's counters in full at exit (its --exit-report, NODE-totals.json)."""
 
     def of(self, name: str, t0: float = -1e18, t1: float = 1e18) -> list[Frame]:
         return [f for f in self.frames[ID[name]] if t0 <= f.t < t1]
@@ -147,8 +151,10 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
                 values = {}
         frames[msg.arbitration_id].append(Frame(msg.timestamp, msg, values))
     fault_frames = frames[ID["BENCH_FAULT"]]
+    totals = {node: json.loads((tmp / f"{node.lower()}-totals.json").read_text())
+              for node in ("PLANT", "ECU", "CTRL")}  # fmt: skip
     return Run(frames, fault_frames, np.genfromtxt(trace, delimiter=",", names=True),
-               result.stdout + result.stderr)  # fmt: skip
+               result.stdout + result.stderr, totals)  # fmt: skip
 
 
 def test_every_injection_is_on_record(run: Run) -> None:
@@ -205,12 +211,117 @@ def ecu_reaction(run: Run, index: int, good=None) -> None:  # type: ignore[no-un
     assert recovered(run.of("DAMPER_STATE", *run.recovery(index)), soft)
 
 
+FIELD_OF_STATUS = {"E2ECrcErrors": ("crc_errors", "length_errors"),
+                   "E2EWrongSequence": ("wrong_sequence",), "E2ERepeated": ("repeated",),
+                   "E2ETimeouts": ("timeouts",)}  # fmt: skip
+REFUSED = {"DAMPER_CMD": lambda v: v.get("PwmDuty", 0.0) > 100.0}
+"""What a receiver drops for its values after E2E passed (so it does not feed the deadline):
+the ECU a duty above 100 %."""
+
+
+def replay(run: Run, node: str, message: str, t_end: float = 1e18) -> E2EChecker:
+    """The receiver's E2E check replayed over the recording up to t_end: each frame is checked
+    at its recorded time after the deadline is applied there; the deadline is the receiver's
+    (RX_TIMEOUT_CYCLES cycles of the message)."""
+    codec_msg = DB.message(message)
+    timeout_ns = round(RX_TIMEOUT_CYCLES * DB.cycle_time_s(message) * 1e9)
+    check = E2EChecker(message, ID[message], DB.e2e_data_id(message), codec_msg.length,
+                       timeout_ns)  # fmt: skip
+    refused = REFUSED.get(message)
+    for f in run.of(message, -1e18, t_end):
+        now = round(f.t * 1e9)
+        check.poll(now)
+        ok = check.check(f.msg.data, now) is E2EState.OK
+        if ok and refused is not None and f.values and refused(f.values):
+            check.refuse()
+    if t_end < 1e18:
+        check.poll(round(t_end * 1e9))
+    return check
+
+
+def replayed(check: E2EChecker, field: str) -> int:
+    return sum(getattr(check, name) for name in FIELD_OF_STATUS[field])
+
+
+IN_FLIGHT = 2
+"""A status frame's counters may lag or lead the recording by the frames in flight at its
+snapshot (the receiver and the recorder are two sockets): at most this many either way.
+Measured in CRC windows (no deadline involved): 0, 0, 0, 0 off."""
+
+
+def unwrapped(counter_rise: int, expected: int, modulo: int) -> int:
+    """A status field's rise (modulo its width) as the count nearest the expected one."""
+    return expected + (counter_rise - expected + modulo // 2) % modulo - modulo // 2
+
+
 def counter_rises(run: Run, node: str, message: str, field: str, index: int) -> None:
+    """The receiver's counter (status page 5) rose over the fault by the number of frames of
+    that kind in the recording (its check replayed over it), and by at least one. (Was: any
+    change.) The frames in flight at the two status frames may differ; and each TIMEOUT the
+    receiver entered and the replay did not (or the reverse: receiver and recorder stall
+    apart on a loaded host) takes the next frame as OK whatever its counter, so it moves one
+    frame between OK and REPEATED or WRONG_SEQUENCE. A timeout rises by one per outage:
+    within 2 of the replay (measured 0, 0, 0, 0 and 2 off)."""
     t_on, t_off = run.window(index)
     before = run.status(node, 5, t_on - 2.0, t_on, E2EFrameId=ID[message])
     after = run.status(node, 5, t_off + 0.2, t_off + 1.4, E2EFrameId=ID[message])
     assert before and after, (node, message)
-    assert int(after[-1].values[field]) != int(before[-1].values[field]), (node, message, field)
+    start = replay(run, node, message, before[-1].t)
+    end = replay(run, node, message, after[-1].t)
+
+    def rise(name: str) -> tuple[int, int]:
+        modulo = int(DB.signal(signals.STATUS_MESSAGE_OF_NODE[node], name).maximum) + 1
+        rose = (int(after[-1].values[name]) - int(before[-1].values[name])) % modulo
+        expected = replayed(end, name) - replayed(start, name)
+        return unwrapped(rose, expected, modulo), expected
+
+    got, expected = rise(field)
+    timeouts_got, timeouts_expected = rise("E2ETimeouts")
+    slack = 2 if field == "E2ETimeouts" else IN_FLIGHT + abs(timeouts_got - timeouts_expected)
+    assert got >= 1 and abs(got - expected) <= slack, (node, message, field, got, expected)
+
+
+EVERY_FRAME_ONCE = 2
+"""Every frame on the bus from the receiver's first status frame on is classified once (none
+lost, none twice), but for a frame or two at its exit (it stops a moment before the recorder:
+measured 1 and 1). Frames before it was up (the plant starts last) are not counted."""
+SEQUENCE_SHARE = 0.03
+"""Repeated and wrong-sequence totals against the replay, relative (measured 0.4-1.7 %: the
+TIMEOUTs that differ move frames between the classes, above)."""
+TIMEOUT_EXCESS = 12
+"""Timeouts in full at most the replay's plus this (measured excess: ECU -8 and -24, CTRL 0,
+-2 and -14, PLANT +10 and +1: the plant drops late states, which the replay does not know,
+and under load the recorder's stalls read as gaps). A timeout counted for every missed cycle
+instead of once per entry into TIMEOUT gives hundreds."""
+
+
+@pytest.mark.parametrize(
+    ("node", "message", "sender"),
+    [("ECU", "DAMPER_CMD", "CTRL"), ("CTRL", "SENS_ACCEL", "PLANT"),
+     ("CTRL", "SENS_LOAD_TRAVEL", "PLANT"), ("PLANT", "DAMPER_STATE", "ECU")],
+)  # fmt: skip
+def test_exit_totals_count_what_the_recording_shows(
+    run: Run, node: str, message: str, sender: str
+) -> None:
+    """Over the whole run, in full (the exit report; the status fields wrap): the receiver's
+    CRC errors are the frames with a bad CRC on the bus, which are the frames its sender
+    says it corrupted; its repeated, wrong-sequence and timeout counts are its check replayed
+    over the recording."""
+    got = run.totals[node]["e2e"][message]
+    check = replay(run, node, message)
+    bad_crc = sum(not crc_ok(DB.e2e_data_id(message), f.msg.data) for f in run.of(message))
+    corrupted = run.totals[sender]["injected"]["corrupted"]
+    if message in ("DAMPER_CMD", "SENS_LOAD_TRAVEL"):  # the schedule corrupts these
+        assert bad_crc == corrupted > 100
+    assert got["crc_errors"] == bad_crc and got["length_errors"] == 0
+    classified = sum(got[k] for k in ("ok", "repeated", "wrong_sequence", "crc_errors"))
+    first_status = run.of(signals.STATUS_MESSAGE_OF_NODE[node])[0].t
+    while_up = len(run.of(message, first_status))
+    assert while_up - EVERY_FRAME_ONCE <= classified <= len(run.of(message)), (got, while_up)
+    for field in ("repeated", "wrong_sequence"):
+        want = getattr(check, field)
+        assert abs(got[field] - want) <= SEQUENCE_SHARE * want, (field, got, check.counts())
+    assert 1 <= got["timeouts"] <= check.timeouts + TIMEOUT_EXCESS, (got, check.counts())
 
 
 @pytest.mark.parametrize(
