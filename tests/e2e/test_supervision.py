@@ -15,7 +15,7 @@ import pytest
 
 from bench.contract.dbc import load_database
 from bench.contract.faults import FaultKind
-from tests.e2e.conftest import start_bench
+from tests.e2e.conftest import start_bench, wait_until_up
 
 pytestmark = pytest.mark.e2e
 DB = load_database()
@@ -112,6 +112,59 @@ def test_restart_on_failure_bounded_and_ecu_holds_failsafe(
             if state != FAILSAFE:
                 break
     assert cmds >= 5
+
+
+BACKOFF_SPREAD_S = 0.15
+"""Each wait is measured from the SIGKILL (the test's clock) to the start of the new process
+(its start time in /proc, 10 ms resolution, on the same boot clock): the backoff plus the
+watch loop's reaction. Measured waits (s) on 2 loaded cores, 4 runs: 0.500-0.515, 1.002-1.053, 2.002-2.013 (at most
+53 ms over the backoff; bound about 3x that). So each wait is its
+backoff within this; a constant backoff (0.5, 0.5, 0.5) or a linear one (0.5, 1, 1.5) fails.
+(On the bus the outages are 2.6-4.4 s: the node's start-up, which varies by a second under
+load, hides the backoff.)"""
+
+
+def started_at(pid: int) -> float:
+    """A process's start on CLOCK_BOOTTIME (s), from /proc/PID/stat."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return int(fields[19]) / os.sysconf("SC_CLK_TCK")
+
+
+def test_backoff_doubles_with_every_restart_and_the_last_death_ends_the_run(
+    tmp_path: Path, bus_args: list[str]
+) -> None:
+    """--max-restarts 3: the ECU killed four times is started again 0.5, 1 and 2 s after each
+    of the first three deaths (said in the output, and measured from the kill to the new
+    process's start), and the fourth death ends the run with exit code 1."""
+    out = tmp_path / "up.out"
+    bench = start_bench(
+        ["up", "--duration", "90", "--quiet", "--strategy", "passive_soft", "--restart",
+         "on-failure", "--max-restarts", "3", "--log-dir", str(tmp_path), *bus_args],
+        out,
+    )  # fmt: skip
+    waits: list[float] = []
+    try:
+        pid = int(wait_for(out, r"ECU \(pid (\d+)\)").group(1))
+        wait_until_up(bus_args)  # a node that dies before the run starts ends bench up
+        for k in range(1, 5):
+            time.sleep(1.0)
+            os.kill(pid, signal.SIGKILL)
+            killed = time.clock_gettime(time.CLOCK_BOOTTIME)
+            if k < 4:
+                pid = int(wait_for(out, rf"restart ECU \(pid (\d+)\).*#{k}\b").group(1))
+                waits.append(started_at(pid) - killed)
+        code = bench.wait(timeout=60)
+    finally:
+        if bench.poll() is None:
+            bench.kill()
+    text = out.read_text()
+    assert code == 1, text
+    for k, delay in enumerate(["0.5", "1", "2"], start=1):
+        assert f"restarting in {delay} s ({k}/3)" in text, text
+    assert re.search(r"ECU\s+killed by SIGKILL\s+.*restarts 3", text), text
+    print("waits", [round(w, 3) for w in waits])
+    for wait, backoff in zip(waits, (0.5, 1.0, 2.0), strict=True):
+        assert backoff - 0.02 <= wait <= backoff + BACKOFF_SPREAD_S, waits
 
 
 @pytest.mark.parametrize(
