@@ -117,11 +117,11 @@ def test_restart_on_failure_bounded_and_ecu_holds_failsafe(
 BACKOFF_SPREAD_S = 0.15
 """Each wait is measured from the SIGKILL (the test's clock) to the start of the new process
 (its start time in /proc, 10 ms resolution, on the same boot clock): the backoff plus the
-watch loop's reaction. Measured waits (s) on 2 loaded cores, 4 runs: 0.500-0.515, 1.002-1.053, 2.002-2.013 (at most
-53 ms over the backoff; bound about 3x that). So each wait is its
-backoff within this; a constant backoff (0.5, 0.5, 0.5) or a linear one (0.5, 1, 1.5) fails.
-(On the bus the outages are 2.6-4.4 s: the node's start-up, which varies by a second under
-load, hides the backoff.)"""
+watch loop's reaction. Measured waits (s) on 2 loaded cores, 4 runs: 0.500-0.515, 1.002-1.053
+and 2.002-2.013 (at most 53 ms over the backoff; the bound is about 3x that). So each wait is
+its backoff within this; a constant backoff (0.5, 0.5, 0.5) or a linear one (0.5, 1, 1.5)
+fails. (On the bus the outages are 2.6-4.4 s: the node's start-up, which varies by a second
+under load, hides the backoff.)"""
 
 
 def started_at(pid: int) -> float:

@@ -168,8 +168,10 @@ def bench_run(
     record_name: str,
     during: Callable[[Run, list[subprocess.Popen[bytes]]], None] | None = None,
     extra_procs: dict[str, list[str]] | None = None,
+    bus_args: list[str] = BUS_ARGS,
 ) -> Run:
-    """candump -L + `bench record -o record_name` + extra processes + `bench up up_args`.
+    """candump -L + `bench record -o record_name` + extra processes + `bench up up_args`, both
+    on bus_args (none: the embedded default, which must find vcan0 by itself).
 
     `during(run, procs)` is called once the bench's status frames are on the bus and the
     recorder is ready."""
@@ -184,12 +186,12 @@ def bench_run(
         name: start(argv, folder / f"{name}.out") for name, argv in (extra_procs or {}).items()
     }
     recorder = start(
-        python_m("bench", "record", "-o", str(run.record), *BUS_ARGS), folder / "record.out"
+        python_m("bench", "record", "-o", str(run.record), *bus_args), folder / "record.out"
     )
     up_argv = python_m(
         "bench", "up", "--quiet", "--duration", f"{RUN_S:g}", "--startup-timeout",
         f"{STARTUP_S:g}", "--log-dir", str(folder / "logs"), "--dbc", str(slow_dbc(folder)),
-        f"--ecu-arg=--timeout-ms={ECU_TIMEOUT_MS}", *BUS_ARGS, *up_args,
+        f"--ecu-arg=--timeout-ms={ECU_TIMEOUT_MS}", *bus_args, *up_args,
     )  # fmt: skip
     up = start(up_argv, folder / "up.out")
     procs = [candump, recorder, up, *others.values()]
@@ -251,9 +253,12 @@ def switch_strategy(run: Run, procs: list[subprocess.Popen[bytes]]) -> None:
 
 @pytest.fixture(scope="session")
 def rest_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Run]:
-    """Three nodes, car at rest, SET_STRATEGY sent by cansend, `bench record -o rec.blf`."""
+    """Three nodes, car at rest, SET_STRATEGY sent by cansend, `bench record -o rec.blf`; bench
+    up and bench record are given no bus (the README's Quickstart): the default finds vcan0."""
     folder = tmp_path_factory.mktemp("rest_run")
-    yield bench_run(folder, ["--road", AT_REST_ROAD], "rec.blf", during=switch_strategy)
+    yield bench_run(
+        folder, ["--road", AT_REST_ROAD], "rec.blf", during=switch_strategy, bus_args=[]
+    )
 
 
 @pytest.fixture(scope="session")
