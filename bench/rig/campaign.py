@@ -182,8 +182,11 @@ class FaultCampaign:
         else:
             duration = amount if 0 < amount <= MAX_REQUESTED_PAUSE_S else DEFAULT_PAUSE_S
             proc.pause()
-            spec = FaultSpec(FaultKind.PAUSE, f"pause:{node}", node=node, duration_s=duration)
-            self.timers.append((now + duration, "resume", spec))
+            spec = FaultSpec(
+                FaultKind.PAUSE, f"pause:{node}", frame_id=int(values["FaultFrameId"]),
+                node=node, duration_s=duration,
+            )  # fmt: skip
+            self.timers.append((now + duration, "resume", spec))  # RESUME names the node too
             self.note(now, f"pause:{node}+{duration:g}s (requested on the bus): SIGSTOP {node}")
 
     def service(self, now: float) -> None:
