@@ -86,7 +86,9 @@ def test_a_request_overrides_minimax_while_it_comes(
     sent = phases[value]
     rx = trace["rx_ns"].astype(np.int64)
     age = newest_frame_age_ns(rx, sent)
-    fresh = age <= LAPSE_NS - HOLD_SLACK_NS
+    # From the slack after the first frame (a step may come before the frame is received:
+    # seen once in 11 runs at the start of a phase), while the newest frame is fresh.
+    fresh = (age <= LAPSE_NS - HOLD_SLACK_NS) & (rx >= sent[0] + HOLD_SLACK_NS)
     assert fresh.sum() > 800, fresh.sum()  # about 2 s of 500 Hz steps
     request = trace["wheel_load_request"][fresh]
     assert np.all(request == value), np.unique(request, return_counts=True)
