@@ -101,6 +101,8 @@ class RecordSink:
         self.frames = 0
         try:
             self.writer: Any = can.Logger(path)
+            if type(self.writer).__name__ == "MF4Writer":
+                self.writer = Mf4Batch(self.writer)
         except OSError as exc:
             raise RecordingError(f"{path}: cannot write: {exc.strerror or exc}") from exc
         except (ValueError, NotImplementedError, ImportError) as exc:
@@ -131,6 +133,8 @@ class RecordSink:
         self._dirty = False
         writer = self.writer
         try:
+            if isinstance(writer, Mf4Batch):
+                writer.flush()
             if hasattr(writer, "_flush") and hasattr(writer, "max_container_size"):
                 _flush_blf(writer)
             file = getattr(writer, "file", None)
@@ -155,6 +159,79 @@ class RecordSink:
             self.writer.stop()
         except (OSError, ValueError) as exc:
             raise RecordingError(f"{self.path}: closing the log failed: {exc}") from exc
+
+
+class Mf4Batch:
+    """python-can's MF4Writer with its data frames appended in batches.
+
+    The writer makes one asammdf ``extend`` per frame, about 330 us each here: at the bench's
+    2,500 frames/s that is most of a core, and `bench up --record run.mf4` lost half the
+    frames of a loaded host (its receive socket overflowed). Data frames are collected and
+    appended in one ``extend`` per flush (RecordSink flushes at least every FLUSH_S, and at
+    close), into the writer's own data-frame group, with its own record layout and time base;
+    error and remote frames go through the writer itself after the batch, so the order holds.
+    """
+
+    BATCH = 4096
+
+    def __init__(self, writer: Any) -> None:
+        from can.io import mf4
+
+        self.writer = writer
+        self._dtype = mf4.STD_DTYPE
+        self._rows: list[Any] = []
+
+    def on_message_received(self, msg: Any) -> None:
+        if msg.is_remote_frame or msg.is_error_frame:
+            self.flush()
+            self.writer.on_message_received(msg)
+            return
+        self._rows.append(msg)
+        if len(self._rows) >= self.BATCH:
+            self.flush()
+
+    def flush(self) -> None:
+        """Append the collected data frames to the file's data-frame group."""
+        if not self._rows:
+            return
+        import numpy as np
+        from can.util import channel2int, len2dlc
+
+        rows, self._rows = self._rows, []
+        w = self.writer
+        n = len(rows)
+        rec = np.zeros(n, dtype=self._dtype)
+        times = np.empty(n)
+        data = rec["CAN_DataFrame.DataBytes"]
+        for k, msg in enumerate(rows):
+            t = msg.timestamp
+            if t is None:
+                t = w.last_timestamp
+            else:
+                w.last_timestamp = max(w.last_timestamp, t)
+            times[k] = t - w._start_time
+            channel = channel2int(msg.channel)
+            r = rec[k]
+            if channel is not None:
+                r["CAN_DataFrame.BusChannel"] = channel
+            r["CAN_DataFrame.ID"] = msg.arbitration_id
+            r["CAN_DataFrame.IDE"] = int(msg.is_extended_id)
+            r["CAN_DataFrame.Dir"] = 0 if msg.is_rx else 1
+            size = len(msg.data)
+            r["CAN_DataFrame.DataLength"] = size
+            data[k, :size] = np.frombuffer(bytes(msg.data), dtype=np.uint8)
+            if msg.is_fd:
+                r["CAN_DataFrame.DLC"] = len2dlc(msg.dlc)
+                r["CAN_DataFrame.ESI"] = int(msg.error_state_indicator)
+                r["CAN_DataFrame.BRS"] = int(msg.bitrate_switch)
+                r["CAN_DataFrame.EDL"] = 1
+            else:
+                r["CAN_DataFrame.DLC"] = msg.dlc
+        w._mdf.extend(0, [(times, None), (rec, None)])
+
+    def stop(self) -> None:
+        self.flush()
+        self.writer.stop()
 
 
 def _flush_blf(writer: Any) -> None:
