@@ -105,6 +105,8 @@ def test_busload_from_a_log_and_a_live_bus(tmp_path: Path) -> None:
     assert "SENS_ACCEL" in result.stdout and "1 error frames" in result.stdout
     data = json.loads(out.read_text())
     assert data["error_frames"] == 1 and data["messages"][0]["count"] == 50
+    # An empty bus: no frames, exit 0. The live load of a running bench against `bench dbc` is
+    # tests/e2e/test_readme_claims_busload.py.
     live = run("-m", "bench", "busload", "--duration", "0.3", *bus_args())
     assert live.returncode == 0, live.stderr
     assert "0 frames" in live.stdout
