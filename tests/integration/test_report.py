@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from bench.analysis.loading import load_runs
-from bench.analysis.runs import SOURCE_SENSORS, SOURCE_TRUTH, RunSeries, run_from_sil
+from bench.analysis.runs import SOURCE_SENSORS, SOURCE_TRUTH
 from bench.analysis.segments import segments
 from bench.cli import main
 from bench.contract import signals
@@ -117,9 +117,68 @@ def write_recording(result: SilResult, path: Path, truth: bool = True) -> None:
     logger.stop()
 
 
-def sampled_like_the_bus(result: SilResult) -> RunSeries:
-    """The SIL run at the sensor instants (every second plant step), as the frames carry it."""
-    return run_from_sil(result).select(slice(0, None, 2), sample_rate_hz=500.0)
+STATIC_LOAD_N = (380.0 + 31.0) * 9.81
+"""(m_B + m_W) g of Table I, written out: the reference below takes nothing from the bench."""
+
+
+def _wk_response(f_hz: np.ndarray) -> np.ndarray:
+    """ISO 2631-1 Wk, the analog weighting (complex), from the standard's formulas."""
+    s = 2j * np.pi * f_hz
+
+    def w(hz: float) -> float:
+        return 2.0 * np.pi * hz
+
+    q = 1.0 / np.sqrt(2.0)
+    hh = s**2 / (s**2 + w(0.4) * s / q + w(0.4) ** 2)
+    hl = w(100.0) ** 2 / (s**2 + w(100.0) * s / q + w(100.0) ** 2)
+    ht = (1 + s / w(12.5)) / (1 + s / (0.63 * w(12.5)) + s**2 / w(12.5) ** 2)
+    hs = ((1 + s / (0.91 * w(2.37)) + s**2 / w(2.37) ** 2) * (w(2.37) / w(3.35)) ** 2
+          / (1 + s / (0.91 * w(3.35)) + s**2 / w(3.35) ** 2))  # fmt: skip
+    return hh * hl * ht * hs
+
+
+def reference(result: SilResult, settle_s: float = 2.0, switch_settle_s: float = 1.0) -> list:
+    """The figures of each strategy segment, straight from the SIL arrays at the sensor
+    instants with numpy: the independent side of the comparison (the report goes through
+    bench.analysis; this does not). Segment i: its samples from settle_s (the first) or from
+    switch_settle_s after its switch. Wk: the spectrum of the whole record times the analog
+    weighting (the bench filters causally with a bilinear digital filter)."""
+    assert result.strategy_id is not None and result.damper_state is not None
+    a = result.body_accel_mps2[::2]
+    load = result.wheel_load_n[::2]
+    travel = result.spring_travel_m[::2]
+    current = result.current_a[::2]
+    state = result.damper_state[::2]
+    sid = result.strategy_id[::2]
+    t = np.arange(a.size) / 500.0
+    weighted = np.fft.irfft(np.fft.rfft(a) * _wk_response(np.fft.rfftfreq(a.size, 0.002)), a.size)
+    starts = np.concatenate(([0], np.flatnonzero(np.diff(sid) != 0) + 1))
+    out = []
+    for k, i0 in enumerate(starts):
+        i1 = starts[k + 1] if k + 1 < len(starts) else sid.size
+        m = np.zeros(sid.size, dtype=bool)
+        m[i0:i1] = t[i0:i1] >= (settle_s if k == 0 else t[i0] + switch_settle_s)
+        out.append({
+            "body_accel_rms_mps2": np.sqrt(np.mean(a[m] ** 2)),
+            "body_accel_wk_rms_mps2": np.sqrt(np.mean(weighted[m] ** 2)),
+            "wheel_load_std_n": np.std(load[m]),
+            "wheel_load_std_rel": np.std(load[m]) / STATIC_LOAD_N,
+            "wheel_load_min_n": np.min(load[m]),
+            "liftoff_share": np.mean(load[m] <= 0.0),
+            "spring_travel_rms_m": np.sqrt(np.mean(travel[m] ** 2)),
+            "spring_travel_peak_m": np.max(np.abs(travel[m])),
+            "hard_share": np.mean(current[m] < 0.8),
+            "failsafe_share": np.mean(state[m] == 3),
+            "duration_s": m.sum() / 500.0,
+        })  # fmt: skip
+    return out
+
+
+WK_REL = 5e-3
+"""The Wk-weighted RMS against the reference's: its FFT weighting against the bench's causal
+bilinear filter differ by 0.115 % (skyhook segment) and 0.007 % (MiniMax) on this run
+(deterministic), besides the DBC quantization; 0.5 % is 4x that, and the unweighted RMS (0.33
+against 0.6 m/s2 here) or a Wk with a corner moved by 10 % fails."""
 
 
 @pytest.mark.parametrize("suffix", [".log", ".blf"])
@@ -134,13 +193,15 @@ def test_recording_report_equals_the_run_it_records(
     assert run.source == SOURCE_TRUTH
     assert run.time_s.size == 4500 and run.time_s[-1] == pytest.approx(8.998)
     got = segments(run, 2.0, 1.0)
-    want = segments(sampled_like_the_bus(sil), 2.0, 1.0)
+    want = reference(sil)
     assert [s.strategy for s in got] == ["skyhook", "minimax"]
     assert got[1].start_s == pytest.approx(SWITCH_S)
     for g, w in zip(got, want, strict=True):
-        for key, value in w.metrics.items():
+        assert set(g.metrics) == set(w), set(g.metrics) ^ set(w)
+        for key, value in w.items():
             # DBC quantization: 0.002 m/s2, 0.5 N, 0.01 mm.
-            assert g.metrics[key] == pytest.approx(value, rel=2e-3, abs=1e-3), key
+            rel = WK_REL if key == "body_accel_wk_rms_mps2" else 2e-3
+            assert g.metrics[key] == pytest.approx(value, rel=rel, abs=1e-3), key
     assert got[0].timing["plant_lateness_max_us"] == 306
     assert got[0].timing["turnaround_p99_ms"] == pytest.approx(3.1)
     changes = [(c.kind, c.name, c.value) for c in run.changes]
@@ -157,9 +218,9 @@ def test_without_truth_frames_the_report_uses_sensor_frames(sil: SilResult, tmp_
     (run,), _ = load_runs(path, DB)
     assert run.source == SOURCE_SENSORS
     seg = segments(run, 2.0, 1.0)[0]
-    want = segments(sampled_like_the_bus(sil), 2.0, 1.0)[0]
+    want = reference(sil)[0]
     assert seg.metrics["body_accel_rms_mps2"] == pytest.approx(
-        want.metrics["body_accel_rms_mps2"], rel=2e-3
+        want["body_accel_rms_mps2"], rel=2e-3
     )
 
 
