@@ -26,7 +26,8 @@ MINIMAX_OVER_SKYHOOK = 1.10
 """MiniMax's wheel-load std over skyhook's, 6 s runs, sensor seeds 1-5: 1.1513, 1.1548,
 1.1460, 1.1510, 1.1465 (spread 0.009; 1.1315 in the table's 10 s run). 1.10 is over 5x that
 spread below the lowest; the paper's finding (MiniMax better, below 1) and the paper-ideal
-setting (true states, instant valve: 1616 / 2443 = 0.66) fail."""
+setting (true states, instant valve: 1616 / 2443 = 0.66) fail, and so does the realistic
+setting with an instant valve (tried: the ECU's lag and dead time set to 0 gives 0.75)."""
 
 HARD_OVER_SKYHOOK = 0.99
 """Passive hard's over skyhook's, same runs: 0.9717, 0.9743, 0.9674, 0.9713, 0.9679 (0.9551 in
