@@ -33,6 +33,7 @@ COMMANDS = (
     "fault",
     "fmu",
     "a2l",
+    "status",
 )
 """Subcommand modules in bench/cli, each with register(subparsers) and run(args) -> int."""
 

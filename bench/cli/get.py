@@ -1,5 +1,6 @@
 """`bench get PARAM...`: read runtime parameters from the running nodes (BENCH_CTRL GET_PARAM,
-answered in status page 4)."""
+answered in status page 4); one line each with the value, its unit and the owning node, e.g.
+``minimax.lead_s = 0.01 s (CTRL)``."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from bench.contract.dbc import load_database
     from bench.contract.errors import ConfigError
+    from bench.contract.params import param_spec
     from bench.rig.client import BenchClient
     from bench.runtime.bus import bus_config_from_args, open_bus
 
@@ -31,7 +33,11 @@ def run(args: argparse.Namespace) -> int:
     try:
         client = BenchClient(bus, db)
         for name in args.names:
-            print(f"{name} = {client.get_param(name, args.timeout):.7g}")
+            spec = param_spec(name)
+            value = client.get_param(name, args.timeout)
+            unit = f" {spec.unit}" if spec.unit else ""
+            shown = "not in the running model" if value != value else f"{value:.7g}{unit}"
+            print(f"{name} = {shown} ({spec.owner})")
     finally:
         bus.shutdown()
     return 0

@@ -195,20 +195,20 @@ class BenchClient:
         frame = self._ctrl.encode(dict(values), counter)
         return Request(frame, node, self._status[node], accept, what)
 
-    def set_strategy(self, name: str, timeout_s: float = DEFAULT_TIMEOUT_S) -> None:
-        """Switch the controller's strategy; ConfigError if refused, NodeError if unanswered."""
+    def strategy_request(self, name: str) -> Request:
+        """The SET_STRATEGY request of a strategy (answered in CTRL's page 2); ConfigError for
+        a name the DBC does not know. Send it with :meth:`request` or :meth:`submit` and judge
+        the answer with :func:`refusal`."""
         if name not in self.db.strategy_ids:
             raise ConfigError(
                 f"unknown strategy {name!r}; choose from {', '.join(self.db.strategy_ids)}"
             )
         values = {"Command": Command.SET_STRATEGY, "Strategy": self.db.strategy_ids[name]}
-        request = self._control(f"strategy={name}", "CTRL", values, Page=Page.ACK, AckCounter=0)
-        result = int(self.request(request, timeout_s)["AckResult"])
-        if result != Ack.OK:
-            raise ConfigError(f"CTRL refused strategy {name}: {ACK_TEXT.get(result)}")
+        return self._control(f"strategy={name}", "CTRL", values, Page=Page.ACK, AckCounter=0)
 
-    def set_param(self, name: str, value: float, timeout_s: float = DEFAULT_TIMEOUT_S) -> str:
-        """Set a runtime parameter on its owning node; returns the node's name."""
+    def param_request(self, name: str, value: float) -> Request:
+        """The SET_PARAM request of a runtime parameter (answered in its owner's page 2);
+        ConfigError, before anything is sent, for an unknown name or a value out of range."""
         param_id = self._param_id(name)
         if not math.isfinite(value):
             raise ConfigError(f"value of {name} must be finite, got {value}")
@@ -218,15 +218,48 @@ class BenchClient:
             value = param_spec(name).check(value)
         except ConfigError as exc:
             raise ConfigError(f"refused before sending: {exc}") from None
-        owner = param_owner(name)
         values = {"Command": Command.SET_PARAM, "ParamId": param_id, "ParamValue": value}
-        request = self._control(
-            f"{name}={value:g}", owner, values, Page=Page.ACK, AckCounter=0, AckParamId=param_id
-        )
-        result = int(self.request(request, timeout_s)["AckResult"])
-        if result != Ack.OK:
-            raise ConfigError(f"{owner} refused {name}={value:g}: {ACK_TEXT.get(result)}")
-        return owner
+        return self._control(
+            f"{name}={value:g}", param_owner(name), values,
+            Page=Page.ACK, AckCounter=0, AckParamId=param_id,
+        )  # fmt: skip
+
+    def set_strategy(self, name: str, timeout_s: float = DEFAULT_TIMEOUT_S) -> None:
+        """Switch the controller's strategy; ConfigError if refused, NodeError if unanswered."""
+        request = self.strategy_request(name)
+        refused = refusal(request, self.request(request, timeout_s))
+        if refused:
+            raise ConfigError(refused)
+
+    def set_param(self, name: str, value: float, timeout_s: float = DEFAULT_TIMEOUT_S) -> str:
+        """Set a runtime parameter on its owning node; returns the node's name."""
+        request = self.param_request(name, value)
+        refused = refusal(request, self.request(request, timeout_s))
+        if refused:
+            raise ConfigError(refused)
+        return request.node
+
+    def expect_page(
+        self, node: str, page: int, timeout_s: float = DEFAULT_TIMEOUT_S
+    ) -> dict[str, float]:
+        """The next status page `page` of `node` that passes its CRC, without asking for it
+        (cantools tester's expect); NodeError when none comes within timeout_s."""
+        status = self._status[node]
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            msg = self.recv(min(POLL_S, left))
+            if msg is None or msg.arbitration_id != status.frame_id or msg.is_extended_id:
+                continue
+            values = status.decode(msg)
+            if values is not None and status.crc_ok(msg) and int(values["Page"]) == page:
+                return values
+        raise NodeError(f"no status page {page} from {node} within {timeout_s:g} s (is it up?)")
+
+    def strategy(self, timeout_s: float = DEFAULT_TIMEOUT_S) -> str:
+        """The controller's present strategy, from its next acknowledgement page (page 2)."""
+        sid = int(self.expect_page("CTRL", Page.ACK, timeout_s)["Strategy"])
+        names = {v: k for k, v in self.db.strategy_ids.items()}
+        return names.get(sid, str(sid))
 
     def get_param(self, name: str, timeout_s: float = DEFAULT_TIMEOUT_S) -> float:
         """The present value of a runtime parameter (NaN when the node's model has none)."""
@@ -268,6 +301,15 @@ class BenchClient:
             return None
         self.request(request, timeout_s)
         return request.node
+
+
+def refusal(request: Request, page: Mapping[str, float]) -> str:
+    """ "" when the page acknowledges the request OK, else the one-line refusal
+    ("CTRL refused strategy=bogus: bad value")."""
+    result = int(page["AckResult"])
+    if result == Ack.OK:
+        return ""
+    return f"{request.node} refused {request.what}: {ACK_TEXT.get(result, result)}"
 
 
 def immediate_fault(text: str, db: BenchDatabase) -> FaultSpec:

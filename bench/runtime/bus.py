@@ -55,8 +55,12 @@ class BusConfig:
 
     def describe(self) -> str:
         """One line for logs and notices."""
+        return f"{self.name()} ({self.source})"
+
+    def name(self) -> str:
+        """Interface, channel and options, without where they came from (short lines)."""
         extra = "".join(f" {k}={v}" for k, v in sorted(self.kwargs.items()))
-        return f"{self.interface} {self.channel}{extra} ({self.source})"
+        return f"{self.interface} {self.channel}{extra}"
 
     def to_argv(self) -> list[str]:
         """Command-line options that make a child process open the same bus."""

@@ -24,24 +24,46 @@ def listen_window_s(db: BenchDatabase) -> float:
     return LISTEN_STATUS_CYCLES * db.cycle_time_s(signals.PLANT_STATUS)
 
 
-def heard_heartbeats(
-    bus: can.BusABC, db: BenchDatabase, nodes: Iterable[str], window_s: float
-) -> dict[str, int]:
+def heard_status(
+    bus: can.BusABC,
+    db: BenchDatabase,
+    nodes: Iterable[str],
+    window_s: float,
+    *,
+    until_all: bool = False,
+) -> dict[str, tuple[int, dict[str, float]]]:
     """Nodes (PLANT, ECU, CTRL, BENCH) whose status heartbeat arrived within window_s, with
-    the number of such frames. Only frames with a valid CRC count: garbage on a status id is
-    not a node."""
+    the number of such frames and the last one decoded (NodeState and Flags are in every
+    page). Only frames with a valid CRC count: garbage on a status id is not a node.
+    until_all: return as soon as every node was heard once (`bench status`)."""
     codecs = {}
     for node in nodes:
         codec = FrameCodec(db, signals.STATUS_MESSAGE_OF_NODE[node])
         codecs[codec.frame_id] = (node, codec)
+    wanted = {node for node, _codec in codecs.values()}
     receiver = Receiver(bus, "presence check")
-    heard: dict[str, int] = {}
+    heard: dict[str, tuple[int, dict[str, float]]] = {}
     end = time.monotonic() + window_s
     while (left := end - time.monotonic()) > 0:
         msg = receiver.recv(left)
         if msg is None or msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
             continue
         entry = codecs.get(msg.arbitration_id)
-        if entry is not None and msg.dlc == entry[1].dlc and entry[1].crc_ok(msg):
-            heard[entry[0]] = heard.get(entry[0], 0) + 1
+        if entry is None or msg.dlc != entry[1].dlc or not entry[1].crc_ok(msg):
+            continue
+        values = entry[1].decode(msg)
+        if values is None:
+            continue
+        count = heard.get(entry[0], (0, values))[0]
+        heard[entry[0]] = (count + 1, values)
+        if until_all and wanted <= heard.keys():
+            break
     return heard
+
+
+def heard_heartbeats(
+    bus: can.BusABC, db: BenchDatabase, nodes: Iterable[str], window_s: float
+) -> dict[str, int]:
+    """Nodes (PLANT, ECU, CTRL, BENCH) whose status heartbeat arrived within window_s, with
+    the number of such frames (see heard_status)."""
+    return {node: count for node, (count, _) in heard_status(bus, db, nodes, window_s).items()}
