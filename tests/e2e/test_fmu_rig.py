@@ -185,7 +185,8 @@ def test_a_road_parameter_is_refused_while_the_fmu_makes_its_own_road(
         refused = run_bench(["set", "road.frequency_hz", "5", *bus_args], timeout_s=30)
         one_line_error(refused, "PLANT refused road.frequency_hz=5: bad value")
         got = run_bench(["get", "road.amplitude_m", *bus_args], timeout_s=30)
-        assert got.returncode == 0 and "road.amplitude_m = nan" in got.stdout, got.stderr
+        missing = "road.amplitude_m = not in the running model (PLANT)"
+        assert got.returncode == 0 and missing in got.stdout, got.stderr
         bench.send_signal(signal.SIGINT)
         assert bench.wait(timeout=60) == 0, out.read_text()
     finally:
