@@ -82,7 +82,7 @@ GROUP = "239.192.77.1"
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 PLANT_STEPS_PER_S = 1000
 """The plant's default step (rt_plant --step-us 1000): the overrun share's denominator."""
-PIDS_RE = re.compile(r"nodes (.*?); logs in")
+PIDS_RE = re.compile(r"^bench up: nodes (.*)$")
 PID_RE = re.compile(r"(PLANT|ECU|CTRL) \(pid (\d+)\)")
 DAQ_SIGNALS = (
     "body_velocity_mps", "relative_velocity_mps", "wheel_velocity_mps", "wheel_load_lead_n",

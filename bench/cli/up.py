@@ -86,8 +86,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--view-every",
         type=bounded(0.0, 60.0, "s", low_open=True),
-        default=1.0,
-        help="status view refresh, s (1)",
+        default=None,
+        help="live view refresh, s (1 on a terminal; piped: one line of at most 100 "
+        "characters every 5 s)",
     )
     p.add_argument("--quiet", action="store_true", help="no live view, only the summary")
     p.add_argument(

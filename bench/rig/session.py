@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
 from bench.contract.protocol import NODES
+from bench.rig.live_view import PIPED_EVERY_S, TTY_EVERY_S, TerminalView
 from bench.rig.supervisor import RestartPolicy
 from bench.runtime.stop_signal import stop_on_signals
 
@@ -72,7 +73,8 @@ class RigOptions:
     """Folder of the node logs; default bench-results/up-<time>/."""
     startup_timeout_s: float = 30.0
     stop_timeout_s: float = 3.0
-    view_every_s: float = 1.0
+    view_every_s: float | None = None
+    """Live view period (s); None: 1 s on a TTY, 5 s piped (bench.rig.live_view)."""
     quiet: bool = False
     faults: Sequence[str] = ()
     """Fault specs with their time (bench.contract.faults)."""
@@ -84,6 +86,27 @@ class RigOptions:
     dbc: str | None = None
     force: bool = False
     """Start even when another bench's heartbeats are heard on the bus."""
+
+
+SUMMARY_INDENT = " " * 8
+"""Continuation lines of a summary row (rows are wrapped at live_view.WIDTH columns)."""
+
+
+def wrapped(row: str) -> str:
+    """A summary row: its lines (a row breaks between its groups of figures) indented under
+    the first, each wrapped at word boundaries within live_view.WIDTH columns should it be
+    longer (a long reason, many restarts)."""
+    import textwrap
+
+    from bench.rig.live_view import WIDTH
+
+    first, *rest = row.split("\n")
+    lines = [first, *(SUMMARY_INDENT + line for line in rest)]
+    return "\n".join(
+        textwrap.fill(line, WIDTH, subsequent_indent=SUMMARY_INDENT, break_long_words=False,
+                      break_on_hyphens=False)
+        for line in lines
+    )  # fmt: skip
 
 
 def _name(enum: type[IntEnum], value: float, unknown: str) -> str:
@@ -128,8 +151,8 @@ def run_rig(
             raise ConfigError(f"fault {spec.text!r}: node {spec.node} is left out (--without)")
     if config.fell_back:
         print(
-            "bench up: no vcan0 here (no SocketCAN in this kernel, or vcan0 not set up): "
-            "using udp_multicast between the processes of this host "
+            "bench up: no vcan0 here (no SocketCAN in this kernel, or vcan0 not set up)\n"
+            "bench up: using udp_multicast between this host's processes "
             "(scripts/setup_vcan.sh sets up vcan0)",
             file=err,
         )
@@ -191,6 +214,7 @@ class _Session:
         self.schedule = schedule
         self.out = out
         self.err = err
+        self.terminal = TerminalView(out, out.isatty() and not options.quiet)
         self.view = BusView(db)
         self.stop_signals = stop_signals if stop_signals is not None else []
         """Signals that asked the rig to stop, first one first."""
@@ -207,6 +231,7 @@ class _Session:
         self.t0 = time.monotonic()
 
     def say(self, text: str) -> None:
+        self.terminal.clear()  # a message goes above the live block, which is drawn again
         print(f"bench up: {text}", file=self.err)
 
     def record(self, msg: can.Message) -> None:
@@ -259,6 +284,7 @@ class _Session:
             if self.recorder is not None:
                 self.recorder.close()
             self.bus.shutdown()
+        self.terminal.clear()
         print(self.summary(outcome), file=self.out)
         if record_error is not None:
             raise record_error
@@ -300,12 +326,13 @@ class _Session:
             node = NodeProcess(name, argv, log_dir / f"{name.lower()}.log")
             node.start(env)
             self.nodes.append(node)
+        self.say(f"bus {self.config.describe()}")
         self.say(
-            f"bus {self.config.describe()}; nodes "
+            "nodes "
             + ", ".join(f"{n.name} (pid {n.process.pid if n.process else '-'})" for n in self.nodes)
             + (f"; without {', '.join(sorted(o.left_out))}" if o.left_out else "")
-            + f"; logs in {log_dir}/"
         )
+        self.say(f"logs in {log_dir}/")
 
     def _pump(self, timeout_s: float, with_campaign: bool = True) -> None:
         """Take every waiting frame (waiting up to timeout_s for the first) into the view and
@@ -359,9 +386,9 @@ class _Session:
         o = self.options
         status_codec = FrameCodec(self.db, signals.BENCH_STATUS)
         start = self.t0
-        next_view = start + o.view_every_s
+        every_s = o.view_every_s or (TTY_EVERY_S if self.terminal.tty else PIPED_EVERY_S)
+        next_view = start + every_s
         next_status = start
-        tty = self.out.isatty() and not o.quiet
         lockstep_plant = o.lockstep and any(n.name == "PLANT" for n in self.nodes)
         while True:
             self._pump(0.02)
@@ -408,8 +435,8 @@ class _Session:
             if not o.lockstep and o.duration_s is not None and now - start >= o.duration_s:
                 return f"duration {o.duration_s:g} s reached"
             if not o.quiet and now >= next_view:
-                next_view += o.view_every_s
-                self._show(now - start, tty)
+                next_view += every_s
+                self._show(now - start)
 
     # -- supervision ---------------------------------------------------------------------
 
@@ -448,54 +475,16 @@ class _Session:
 
     # -- what it shows -------------------------------------------------------------------
 
-    def _show(self, elapsed_s: float, tty: bool) -> None:
-        lines = self.view_lines(elapsed_s)
-        if tty:
-            self.out.write("\x1b[H\x1b[2J" + "\n".join(lines) + "\n")
-        else:
-            self.out.write(" | ".join(lines) + "\n")
-        self.out.flush()
+    def _show(self, elapsed_s: float) -> None:
+        from bench.rig import live_view
 
-    def view_lines(self, elapsed_s: float) -> list[str]:
-        """The live view: one line for the run, one per node, one of key signals."""
-        from bench.contract.signals import DamperState
-
-        view = self.view
         procs = {n.name: n for n in self.nodes}
-        lines = [
-            f"bench up  t={elapsed_s:6.1f} s  strategy {view.strategy()}  frames {view.frames}"
-        ]
-        for name in NODES:
-            proc = procs.get(name)
-            alive = (
-                "external" if proc is None else ("alive" if proc.alive else proc.describe_exit())
-            )
-            lines.append(self._node_line(name, alive))
-        state = _name(DamperState, view.damper_state, "-") if view.damper_state >= 0 else "-"
-        lines.append(
-            f"signals  a_B {view.body_accel.last:7.3f} m/s2  F_z {view.wheel_load.last:7.1f} N  "
-            f"travel {view.spring_travel.last * 1e3:6.2f} mm  I {view.current.last:5.3f} A  "
-            f"{state}"
-        )
-        return lines
-
-    def _node_line(self, name: str, alive: str) -> str:
-        from bench.contract.signals import NodeState
-
-        nv = self.view.nodes[name]
-        if nv.last_seen_s is None:
-            return f"{name:<5} {alive:<8} no heartbeat"
-        if alive not in ("alive", "external"):
-            ago_s = time.monotonic() - nv.last_seen_s
-            return f"{name:<5} dead: {alive}; last heartbeat {ago_s:.1f} s ago"
-        return (
-            f"{name:<5} {alive:<8} {_name(NodeState, nv.value('NodeState'), ''):<9} "
-            f"{nv.rate_hz:7.1f} Hz  steps {int(nv.value('StepCount')):>8}  "
-            f"overruns {nv.text('Overruns'):>5}  late max/p99 "
-            f"{nv.text('LatenessMax'):>5}/{nv.text('LatenessP99'):>4} us  "
-            f"rx err {nv.text('RxErrors')}  turnaround p50/p99 "
-            f"{nv.value('TurnaroundP50'):.1f}/{nv.value('TurnaroundP99'):.1f} ms"
-        )
+        processes = {
+            name: "alive" if proc.alive else proc.describe_exit() for name, proc in procs.items()
+        }
+        now = time.monotonic()
+        block = live_view.rows(self.view, processes, elapsed_s, now)
+        self.terminal.show(block, live_view.compact_line(self.view, elapsed_s))
 
     def _node_figures(self, name: str, proc: NodeProcess) -> str:
         """A node's figures for the summary: its exit report (every counter in full) when it
@@ -514,15 +503,16 @@ class _Session:
             failsafe = totals.get("failsafe_reason")
             since = totals.get("failsafe_since_s")
             return (
-                f"steps {totals['steps']}, overruns {totals['overruns']}, lateness max "
-                f"{totals['lateness_max_us']:.0f} us p99 {totals['lateness_p99_us']:.0f} us, "
-                f"rx errors {totals['rx_errors']} (undecodable {totals['rx_undecodable']}), "
-                f"turnaround p50 {totals['turnaround_p50_ms']:.1f} ms p99 "
-                f"{totals['turnaround_p99_ms']:.1f} ms, last state {totals['state']}"
+                f"steps {totals['steps']}, overruns {totals['overruns']}, "
+                f"rx errors {totals['rx_errors']} (undecodable {totals['rx_undecodable']})\n"
+                f"lateness max {totals['lateness_max_us']:.0f} us p99 "
+                f"{totals['lateness_p99_us']:.0f} us, turnaround p50 "
+                f"{totals['turnaround_p50_ms']:.1f} ms p99 {totals['turnaround_p99_ms']:.1f} ms, "
+                f"last state {totals['state']}"
                 + (
-                    f"; FAILSAFE since t = {since:.3f} s: {failsafe}"
+                    f"\nFAILSAFE since t = {since:.3f} s: {failsafe}"
                     if failsafe and isinstance(since, int | float)
-                    else (f"; FAILSAFE: {failsafe}" if failsafe else "")
+                    else (f"\nFAILSAFE: {failsafe}" if failsafe else "")
                 )
             )
         nv = self.view.nodes[name]
@@ -533,10 +523,10 @@ class _Session:
         last = _name(NodeState, nv.value("NodeState"), "")
         return (
             f"from its last heartbeat: steps {int(nv.value('StepCount'))}, overruns "
-            f"{nv.text('Overruns')}, lateness max {nv.worst_lateness_us:.0f} us p99 "
-            f"{nv.text('LatenessP99')} us, rx errors {nv.text('RxErrors')}, turnaround p50 "
-            f"{nv.text('TurnaroundP50', '.1f')} ms p99 {nv.text('TurnaroundP99', '.1f')} ms, "
-            f"last state {last}"
+            f"{nv.text('Overruns')}, rx errors {nv.text('RxErrors')}\n"
+            f"lateness max {nv.worst_lateness_us:.0f} us p99 {nv.text('LatenessP99')} us, "
+            f"turnaround p50 {nv.text('TurnaroundP50', '.1f')} ms p99 "
+            f"{nv.text('TurnaroundP99', '.1f')} ms, last state {last}"
         )
 
     def summary(self, outcome: str) -> str:
@@ -550,19 +540,20 @@ class _Session:
             if proc is None:
                 lines.append(f"  {name:<5} left out")
                 continue
-            restarts = f", restarts {proc.restarts} ({'; '.join(proc.deaths)})"
-            by_bench = " (killed by the bench)"
+            restarts = f"restarts {proc.restarts} ({'; '.join(proc.deaths)}); "
+            by_bench = "(killed by the bench) "
             lines.append(
-                f"  {name:<5} {proc.describe_exit():<16} {self._node_figures(name, proc)}"
-                + (restarts if proc.restarts else "")
+                f"  {name:<5} {proc.describe_exit():<16} "
                 + (by_bench if proc.killed_by_bench else "")
+                + (restarts if proc.restarts else "")
+                + self._node_figures(name, proc)
             )
         total = sum(view.state_counts) or 1
         hard_share = view.state_counts[0] / total
         failsafe_share = view.state_counts[3] / total
         lines.append(
             f"  signals (from sensor frames): a_B rms {view.body_accel.rms:.3f} m/s2, "
-            f"F_z std {view.wheel_load.std:.1f} N, min {view.wheel_load.minimum:.1f} N; "
+            f"F_z std {view.wheel_load.std:.1f} N, min {view.wheel_load.minimum:.1f} N;\n"
             f"damper HARD {hard_share:.0%} FAILSAFE {failsafe_share:.0%}; "
             f"strategy {view.strategy()}"
         )
@@ -572,11 +563,11 @@ class _Session:
             self.campaign.client.bad_frames if self.campaign is not None else 0
         )
         lines.append(
-            f"  frames {view.frames}, undecodable {undecodable}; figures from E2E- and "
-            f"plausibility-checked frames: {view.screen.summary()}"
+            f"  frames {view.frames}, undecodable {undecodable};\n"
+            f"figures from E2E- and plausibility-checked frames: {view.screen.summary()}"
         )
         injected = self.campaign.injected if self.campaign is not None else []
         if injected:
             shown = injected if len(injected) <= 8 else [*injected[:8], "..."]
             lines.append(f"  faults injected: {len(injected)}: " + ", ".join(shown))
-        return "\n".join(lines)
+        return "\n".join(wrapped(line) for line in lines)

@@ -99,7 +99,7 @@ def default_bus_config() -> BusConfig:
         "udp_multicast",
         DEFAULT_MULTICAST_GROUP,
         {"port": DEFAULT_MULTICAST_PORT, "hop_limit": 0},
-        source="default: no vcan0, udp_multicast on this host",
+        source="default: no vcan0",
         fell_back=True,
     )
 

@@ -136,10 +136,10 @@ def test_a_failing_fmu_puts_the_plant_node_in_its_fail_safe(
          "--fmu-map", str(failing), "--record", str(log), "--log-dir", str(tmp_path), *bus_args]
     )  # fmt: skip
     assert result.returncode == 0, result.stderr + result.stdout
-    line = next(ln for ln in result.stdout.splitlines() if ln.strip().startswith("PLANT"))
-    assert "exit 0" in line
-    assert "FAILSAFE since t = 3.000 s: FMU QuarterCarTest: doStep from t = 3.000000 s" in line
-    assert "injected failure" in line
+    row = re.search(r"^  PLANT .*?(?=^  ECU )", result.stdout, re.S | re.M)  # with its lines
+    assert row and "exit 0" in row[0], result.stdout
+    assert "FAILSAFE since t = 3.000 s: FMU QuarterCarTest: doStep from t = 3.000000 s" in row[0]
+    assert "injected failure" in row[0]
     logged = (tmp_path / "plant.log").read_text()
     assert logged.count("stopped stepping and sending sensor frames") == 1
 

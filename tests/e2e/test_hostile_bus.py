@@ -102,7 +102,7 @@ def test_every_node_survives_every_hostile_kind(tmp_path: Path) -> None:
 
 def _summary_figures(stdout: str) -> dict[str, float]:
     m = re.search(
-        r"a_B rms ([\d.]+) m/s2, F_z std ([\d.]+) N, min ([\d.]+) N; damper HARD (\d+)%", stdout
+        r"a_B rms ([\d.]+) m/s2, F_z std ([\d.]+) N, min ([\d.]+) N;\s+damper HARD (\d+)%", stdout
     )
     assert m, stdout
     return {
