@@ -34,6 +34,7 @@ COMMANDS = (
     "fmu",
     "a2l",
     "status",
+    "replay",
 )
 """Subcommand modules in bench/cli, each with register(subparsers) and run(args) -> int."""
 
