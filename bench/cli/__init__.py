@@ -33,6 +33,8 @@ COMMANDS = (
     "fault",
     "fmu",
     "a2l",
+    "status",
+    "replay",
 )
 """Subcommand modules in bench/cli, each with register(subparsers) and run(args) -> int."""
 
