@@ -31,6 +31,8 @@ COMMANDS = (
     "sweep",
     "params",
     "fault",
+    "fmu",
+    "a2l",
 )
 """Subcommand modules in bench/cli, each with register(subparsers) and run(args) -> int."""
 

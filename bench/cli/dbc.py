@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 
+from bench.analysis.busload import xcp_lines
+from bench.contract import signals
 from bench.contract.dbc import load_database
 from bench.runtime.args import positive_int
 
@@ -51,8 +53,11 @@ def run(args: argparse.Namespace) -> int:
             + ("  on demand" if ml.optional else "")
         )
     for m in db.db.messages:
-        if not m.cycle_time:
+        if not m.cycle_time and m.name not in signals.XCP_MESSAGES:
             print(f"0x{m.frame_id:03X} {m.name:<20} {m.length:>3}    event  (not in the load)")
+    xcp = xcp_lines(db)
+    for line in xcp:
+        print(line)
     nominal = db.bus_load(args.bitrate, stuffing="none", data_bitrate_bps=data_bps)
     worst = db.bus_load(args.bitrate, stuffing="worst", data_bitrate_bps=data_bps)
     print(
@@ -62,5 +67,8 @@ def run(args: argparse.Namespace) -> int:
     with_optional = db.bus_load(
         args.bitrate, stuffing="worst", include_optional=True, data_bitrate_bps=data_bps
     )
-    print(f"bus load with the on-demand messages too: {with_optional:.1%} worst case")
+    line = f"bus load with the on-demand messages too: {with_optional:.1%} worst case"
+    if xcp:  # a DBC without XCP frames (the full car's) has no XCP to add
+        line += "; XCP comes on top as its master configures it (a DAQ list's frames per event)"
+    print(line)
     return 0

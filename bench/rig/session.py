@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import signal
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -28,6 +27,7 @@ from typing import TYPE_CHECKING, TextIO
 
 from bench.contract.protocol import NODES
 from bench.rig.supervisor import RestartPolicy
+from bench.runtime.stop_signal import stop_on_signals
 
 if TYPE_CHECKING:
     import can
@@ -52,7 +52,8 @@ class RigOptions:
     """What one run of the rig is asked to do (the options of `bench up`)."""
 
     strategy: str = "skyhook"
-    road: str = DEFAULT_ROAD
+    road: str | None = DEFAULT_ROAD
+    """None: the plant's default (DEFAULT_ROAD; with an FMU that makes its own road, that)."""
     sensors: str = "realistic"
     seed: int = 1
     duration_s: float | None = None
@@ -63,6 +64,10 @@ class RigOptions:
     record: Path | None = None
     trace: Path | None = None
     publish_truth: bool = False
+    fmu: Path | None = None
+    """An FMI co-simulation FMU as the plant (passed to rt_plant --fmu)."""
+    fmu_map: Path | None = None
+    """Its map (rt_plant --fmu-map); None: the map the FMU carries."""
     log_dir: Path | None = None
     """Folder of the node logs; default bench-results/up-<time>/."""
     startup_timeout_s: float = 30.0
@@ -112,7 +117,10 @@ def run_rig(
         raise ConfigError(
             f"unknown strategy {options.strategy!r}; choose from {', '.join(STRATEGY_NAMES)}"
         )
-    make_road(options.road)  # a bad road spec fails here, in one line, before any process starts
+    if options.road is not None:
+        make_road(options.road)  # a bad spec fails here, in one line, before any process starts
+    if options.fmu_map is not None and options.fmu is None:
+        raise ConfigError("--fmu-map needs --fmu")
     db = load_database(options.dbc)
     schedule = [parse_fault_spec(text, db) for text in options.faults]
     for spec in schedule:
@@ -135,7 +143,7 @@ def run_rig(
             bus.shutdown()
             raise
 
-    stop_signals = _stop_on_signals()
+    stop_signals = stop_on_signals()
     return _Session(options, config, db, bus, schedule, out, err, stop_signals).run()
 
 
@@ -157,33 +165,6 @@ def _refuse_a_running_bench(
             f"{', '.join(sorted(heard))} heard in {window_s:.2f} s); stop it, use another "
             "channel or port, or pass --force"
         )
-
-
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-"""What stops the rig gracefully. A background job of a non-interactive shell starts with
-SIGINT ignored (and Python then installs no handler of its own), so bench up sets its
-handlers explicitly: `bench up &` in a script still stops on kill -INT."""
-
-
-def _stop_on_signals() -> list[str]:
-    """Install the stop handlers; the list gets the name of the signal that came first.
-
-    The first signal raises KeyboardInterrupt in the watch loop; later ones are noted and
-    otherwise ignored while the nodes are being stopped (stop_all escalates by itself)."""
-    received: list[str] = []
-
-    def _again(signum: int, _frame: object) -> None:
-        received.append(signal.Signals(signum).name)
-
-    def _stop(signum: int, _frame: object) -> None:
-        received.append(signal.Signals(signum).name)
-        for s in STOP_SIGNALS:
-            signal.signal(s, _again)
-        raise KeyboardInterrupt
-
-    for s in STOP_SIGNALS:
-        signal.signal(s, _stop)
-    return received
 
 
 class _Session:
@@ -292,7 +273,10 @@ class _Session:
             common.append("--force")
         options = {
             "PLANT": [
-                "--road", o.road, "--sensors", o.sensors, "--seed", str(o.seed),
+                *(["--road", o.road] if o.road is not None else []),
+                *(["--fmu", str(o.fmu.resolve())] if o.fmu is not None else []),
+                *(["--fmu-map", str(o.fmu_map.resolve())] if o.fmu_map is not None else []),
+                "--sensors", o.sensors, "--seed", str(o.seed),
                 *(["--trace", str(o.trace)] if o.trace else []),
                 *(["--publish-truth"] if o.publish_truth else []),
                 *(["--duration", str(o.duration_s)] if o.lockstep and o.duration_s else []),
@@ -527,12 +511,19 @@ class _Session:
             with contextlib.suppress(OSError, ValueError):
                 totals = json.loads(path.read_text())
         if isinstance(totals, dict):
+            failsafe = totals.get("failsafe_reason")
+            since = totals.get("failsafe_since_s")
             return (
                 f"steps {totals['steps']}, overruns {totals['overruns']}, lateness max "
                 f"{totals['lateness_max_us']:.0f} us p99 {totals['lateness_p99_us']:.0f} us, "
                 f"rx errors {totals['rx_errors']} (undecodable {totals['rx_undecodable']}), "
                 f"turnaround p50 {totals['turnaround_p50_ms']:.1f} ms p99 "
                 f"{totals['turnaround_p99_ms']:.1f} ms, last state {totals['state']}"
+                + (
+                    f"; FAILSAFE since t = {since:.3f} s: {failsafe}"
+                    if failsafe and isinstance(since, int | float)
+                    else (f"; FAILSAFE: {failsafe}" if failsafe else "")
+                )
             )
         nv = self.view.nodes[name]
         if nv.last_seen_s is None:

@@ -5,7 +5,9 @@ or can-utils is missing: in CI a skipped tier would look like a passed one.
 Python start-up inside the TCG guest takes 10-40 s per process, so the bench runs are shared:
 one `bench up` run (three nodes, car at rest) serves the summary, candump/cantools, cansend and
 `bench record` (.blf) tests; one run with the external controller serves the controller-alone
-and `bench record` (.log) tests."""
+and `bench record` (.log) tests; one run at rest with hostile traffic on vcan0 (cansend of
+remote and wrong-length frames, a raw CAN socket writing random ids and payloads) serves the
+bus-boundary tests."""
 
 from __future__ import annotations
 
@@ -29,8 +31,12 @@ CHANNEL = "vcan0"
 BUS_ARGS = ["--interface", "socketcan", "--channel", CHANNEL]
 STARTUP_S = float(os.environ.get("BENCH_SOCKETCAN_STARTUP_S", "240"))
 """Longest wait for node start-up (Python in the TCG guest is slow to start)."""
-RUN_S = 12.0
-"""Run time of each bench up run after all heartbeats, s."""
+RUN_S = 20.0
+"""Run time of each bench up run after all heartbeats, s. Under emulation the loop runs at a
+third to a half of its rate (measured in 12 s runs: the controller made 311-468 of its 1200
+steps, the plant 3101-4671 of 12000), and the counts the tests ask for (over 500 DAMPER_STATEs
+after settling, over 1000 decoded frames in the second half) came within 10 % of that; 20 s
+gives them room."""
 SLOW_CYCLE_MS = 10
 """The VM runs the loop messages every 10 ms instead of 2 ms (a DBC profile made with
 bench.contract.dbc.write_loop_profile): under software emulation Python is 10-30 times slower and
@@ -262,3 +268,58 @@ def external_controller_run(tmp_path_factory: pytest.TempPathFactory) -> Iterato
         during=lambda run, procs: None,
         extra_procs={"controller": controller},
     )
+
+
+HOSTILE_RAW_FRAMES = 6000
+"""Random frames a raw CAN socket writes during the hostile run (half with the bench's ids)."""
+
+
+def hostile_traffic(run: Run, procs: list[subprocess.Popen[bytes]]) -> None:
+    """Another tool on the bus: cansend of remote frames and frames of the wrong length with
+    the bench's ids, then a raw CAN_RAW socket writing random ids (half of them the bench's)
+    with random lengths and payloads, spread over a few seconds of the run."""
+    import random
+    import struct
+
+    from bench.contract.dbc import load_database
+
+    # BENCH_CTRL and BENCH_FAULT are commands with a CRC only (1 random frame in 256 passes),
+    # XCP requests commands with none: a sender that forges them is a bench controller or a
+    # calibration master, not hostile traffic.
+    commands = {"BENCH_CTRL", "BENCH_FAULT", "XCP_CTRL_REQUEST", "XCP_ECU_REQUEST"}
+    bench_ids = [m.frame_id for m in load_database().db.messages if m.name not in commands]
+    sent: dict[str, int] = {"cansend": 0, "raw": 0}
+    for fid in bench_ids:
+        for frame in (f"{fid:03X}#R", f"{fid:03X}#R8", f"{fid:03X}#01", f"{fid:03X}#0102030405"):
+            subprocess.run(["cansend", CHANNEL, frame], check=True, timeout=30)
+            sent["cansend"] += 1
+    rng = random.Random(11)
+    sock = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+    sock.bind((CHANNEL,))
+    try:
+        for k in range(HOSTILE_RAW_FRAMES):
+            fid = rng.choice(bench_ids) if k % 2 else rng.randrange(0x800)
+            length = rng.randrange(9)
+            payload = rng.randbytes(length).ljust(8, b"\0")
+            # struct can_frame: id, dlc, 3 pad bytes, 8 data bytes
+            frame = struct.pack("=IB3x8s", fid, length, payload)
+            for _ in range(100):
+                try:
+                    sock.send(frame)
+                    break
+                except OSError:  # ENOBUFS: the queue is full, wait for it to drain
+                    time.sleep(0.001)
+            sent["raw"] += 1
+            if k % 200 == 199:
+                time.sleep(0.05)
+    finally:
+        sock.close()
+    run.extras["hostile_sent"] = sent
+    time.sleep(1.0)
+
+
+@pytest.fixture(scope="session")
+def hostile_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Run]:
+    """Three nodes, car at rest, hostile frames on vcan0 from can-utils and a raw socket."""
+    folder = tmp_path_factory.mktemp("hostile_run")
+    yield bench_run(folder, ["--road", AT_REST_ROAD], "rec.log", during=hostile_traffic)
