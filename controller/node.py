@@ -33,14 +33,14 @@ import argparse
 import threading
 import time
 from dataclasses import replace
-from typing import TextIO
+from typing import Any, TextIO
 
 import can
 
 from bench.contract import signals
 from bench.contract.codec import FrameCodec
 from bench.contract.dbc import BenchDatabase
-from bench.contract.e2e import E2EState, SampleIndex
+from bench.contract.e2e import E2EChecker, E2EState, SampleIndex
 from bench.contract.errors import ConfigError
 from bench.contract.plausibility import PlausibilityCheck
 from bench.contract.protocol import Page
@@ -64,6 +64,8 @@ class ControllerNode(NodeBase):
     """ControllerCore behind the bus."""
 
     NAME = "CTRL"
+    trace_header = TRACE_HEADER
+    """The first line of --trace."""
 
     def __init__(
         self,
@@ -74,6 +76,35 @@ class ControllerNode(NodeBase):
         trace: TextIO | None = None,
     ) -> None:
         super().__init__(db, bus, lockstep)
+        self.clock = MonotonicClock()
+        self._last_cmd: can.Message | None = None
+        self.external_request = 0
+        self._request_deadline_ns = 0
+        self.samples = 0
+        self.init_vehicle(params)
+        self._cmd_period_ns = round(db.cycle_time_s(self.cmd.name) * 1e9)
+        self._start_ns: int | None = None
+        self._next_safe_ns = 0
+        self.degraded = False
+        """True while a sensor frame misses its deadline: safe commands (0 %, hard)."""
+        self.degraded_entries = 0
+        self.safe_commands = 0
+        self.last_counter = 0
+        self.duty_pct = 0.0
+        """Duty of the last step (%), before the DBC quantization."""
+        self.sample: Any = SensorSample(0.0, 0.0, 0.0, 0.0)
+        """The sample of the last step."""
+        self.last_hop_ns = 0
+        self.trace = trace
+        self._trace_flush_ns = 0
+        if trace is not None:
+            trace.write(self.trace_header)
+        if self.db.vehicle == "quarter":  # the full-car DBCs have no XCP frames (yet)
+            self.attach_xcp(xcp_map.SLAVE)
+
+    def init_vehicle(self, params: ControllerParams | None) -> None:
+        """The quarter car's core, its sensor frames, command and wheel-load request."""
+        db = self.db
         sample_period_s = db.cycle_time_s(signals.SENS_ACCEL)
         base = params or ControllerParams()
         self.core = ControllerCore(replace(base, sample_period_s=sample_period_s))
@@ -82,17 +113,12 @@ class ControllerNode(NodeBase):
         self.load_travel = FrameCodec(db, signals.SENS_LOAD_TRAVEL)
         self.cmd = FrameCodec(db, signals.DAMPER_CMD)
         self.request_codec = FrameCodec(db, signals.WHEEL_LOAD_REQUEST)
-        self.clock = MonotonicClock()
         self._accel: tuple[int, float, float] | None = None
         self._load: tuple[int, float, float] | None = None
-        self._last_sample: tuple[int, SensorSample] | None = None
-        self._last_cmd: can.Message | None = None
-        self.external_request = 0
-        self._request_deadline_ns = 0
+        self._last_sample: tuple[int, Any] | None = None
         self._request_lapse_ns = round(
             REQUEST_LAPSE_CYCLES * db.cycle_time_s(signals.WHEEL_LOAD_REQUEST) * 1e9
         )
-        self.samples = 0
         self._plausible = {
             codec.frame_id: (
                 PlausibilityCheck(self.db, codec.name),
@@ -103,29 +129,11 @@ class ControllerNode(NodeBase):
         self.handlers[self.accel.frame_id] = self._on_accel
         self.handlers[self.load_travel.frame_id] = self._on_load_travel
         self.handlers[self.request_codec.frame_id] = self._on_request
-        self._sensor_checks = (
+        self._sensor_checks: tuple[E2EChecker, ...] = (
             self.checkers[self.accel.frame_id],
             self.checkers[self.load_travel.frame_id],
         )
-        self._request_check = self.checkers[self.request_codec.frame_id]
-        self._cmd_period_ns = round(db.cycle_time_s(signals.DAMPER_CMD) * 1e9)
-        self._start_ns: int | None = None
-        self._next_safe_ns = 0
-        self.degraded = False
-        """True while a sensor frame misses its deadline: safe commands (0 %, hard)."""
-        self.degraded_entries = 0
-        self.safe_commands = 0
-        self.last_counter = 0
-        self.duty_pct = 0.0
-        """Duty of the last step (%), before the DBC quantization."""
-        self.sample = SensorSample(0.0, 0.0, 0.0, 0.0)
-        """The sample of the last step."""
-        self.last_hop_ns = 0
-        self.trace = trace
-        self._trace_flush_ns = 0
-        if trace is not None:
-            trace.write(TRACE_HEADER)
-        self.attach_xcp(xcp_map.SLAVE)
+        self._request_check: E2EChecker | None = self.checkers[self.request_codec.frame_id]
 
     def apply_strategy(self, name: str) -> None:
         self.core.set_strategy(name)
@@ -198,17 +206,24 @@ class ControllerNode(NodeBase):
         accel, load = self._accel, self._load
         if accel is not None and load is not None and accel[0] == load[0]:
             self._accel = self._load = None
-            if self.degraded:
-                self.degraded = False
-                self.stale_input = False
-                self.state = NodeState.RUN
-            self.compute(accel[0], SensorSample(accel[1], accel[2], load[1], load[2]), now_ns)
+            self.sample_complete(
+                accel[0], SensorSample(accel[1], accel[2], load[1], load[2]), now_ns
+            )
+
+    def sample_complete(self, counter: int, sample: Any, now_ns: int) -> None:
+        """Every sensor frame of a sample arrived: RUN again after DEGRADED, and the step."""
+        if self.degraded:
+            self.degraded = False
+            self.stale_input = False
+            self.state = NodeState.RUN
+        self.compute(counter, sample, now_ns)
 
     def check_deadline(self, now_ns: int) -> None:
         """Real time: DEGRADED and safe commands while a sensor frame misses its deadline."""
         if self._start_ns is None:
             self._start_ns = now_ns
-        self._request_check.poll(now_ns)
+        if self._request_check is not None:
+            self._request_check.poll(now_ns)
         missing = False
         for check in self._sensor_checks:
             missing = check.poll(now_ns, self._start_ns) or missing
@@ -226,16 +241,16 @@ class ControllerNode(NodeBase):
 
     def send_safe_command(self) -> None:
         """DAMPER_CMD with the safe setting: PwmDuty 0 % (0 A, hard)."""
-        self.send(
-            self.cmd.encode(
-                {
-                    "EchoSensorCounter": self.last_counter,
-                    "PwmDuty": 0.0,
-                    "Strategy": self.strategy_id,
-                }
-            )
-        )
+        self.send(self.cmd.encode(self.safe_command()))
         self.safe_commands += 1
+
+    def safe_command(self) -> dict[str, float]:
+        """The signals of the safe command."""
+        return {
+            "EchoSensorCounter": self.last_counter,
+            "PwmDuty": 0.0,
+            "Strategy": self.strategy_id,
+        }
 
     def time_to_deadline_ns(self, now_ns: int) -> int:
         """ns until check_deadline has something to do (a safe command or a deadline)."""
@@ -248,25 +263,18 @@ class ControllerNode(NodeBase):
             ref = min(t for t in last if t is not None)
         return max(0, ref + self._sensor_checks[0].timeout_ns - now_ns)
 
-    def compute(self, counter: int, sample: SensorSample, rx_ns: int) -> None:
+    def compute(self, counter: int, sample: Any, rx_ns: int) -> None:
         """One controller step on a complete sample, and the command that answers it."""
         last = self._last_sample
         if self.lockstep and last is not None and last == (counter, sample) and self._last_cmd:
             self.send(self._last_cmd)
             return
-        if self.external_request and rx_ns > self._request_deadline_ns:
-            self.external_request = 0
-        core = self.core
-        duty = core.step(sample, None, self.external_request)
-        msg = self.cmd.encode(
-            {"EchoSensorCounter": counter, "PwmDuty": duty, "Strategy": self.strategy_id}
-        )
+        msg = self.cmd.encode(self.control(counter, sample, rx_ns))
         self.send(msg)
         self._last_cmd = msg
         self.last_counter = counter
         self._last_sample = (counter, sample)
         self.sample = sample
-        self.duty_pct = duty
         self.samples += 1
         self.step_count += 1
         done_ns = self.clock.now_ns()
@@ -278,13 +286,26 @@ class ControllerNode(NodeBase):
         if self.xcp_daq:
             self.xcp_event(xcp_map.EVENT_CONTROL_STEP, done_ns)
         if self.trace is not None:
-            self.trace.write(
-                f"{self.step_count},{counter},{rx_ns},{sample.body_accel_mps2!r},"
-                f"{sample.wheel_accel_mps2!r},{sample.wheel_load_n!r},"
-                f"{sample.spring_travel_m!r},{core.body_velocity_mps!r},"
-                f"{core.relative_velocity_mps!r},{core.wheel_velocity_mps!r},"
-                f"{core.load_lead_n!r},{core.request!r},{duty!r},{core.active_law_id}\n"
-            )
+            self.trace.write(self.trace_line(counter, sample, rx_ns))
+
+    def control(self, counter: int, sample: SensorSample, rx_ns: int) -> dict[str, float]:
+        """The core's step on a sample: the signals of the command that answers it."""
+        if self.external_request and rx_ns > self._request_deadline_ns:
+            self.external_request = 0
+        duty = self.core.step(sample, None, self.external_request)
+        self.duty_pct = duty
+        return {"EchoSensorCounter": counter, "PwmDuty": duty, "Strategy": self.strategy_id}
+
+    def trace_line(self, counter: int, sample: SensorSample, rx_ns: int) -> str:
+        """The --trace line of the step just made."""
+        core = self.core
+        return (
+            f"{self.step_count},{counter},{rx_ns},{sample.body_accel_mps2!r},"
+            f"{sample.wheel_accel_mps2!r},{sample.wheel_load_n!r},"
+            f"{sample.spring_travel_m!r},{core.body_velocity_mps!r},"
+            f"{core.relative_velocity_mps!r},{core.wheel_velocity_mps!r},"
+            f"{core.load_lead_n!r},{core.request!r},{self.duty_pct!r},{core.active_law_id}\n"
+        )
 
     # -- loop -----------------------------------------------------------------------------
 
@@ -340,7 +361,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
 
     def build(args: argparse.Namespace, db: BenchDatabase, bus: can.BusABC) -> ControllerNode:
-        if args.strategy not in db.strategy_ids:
+        names: tuple[str, ...] = (args.strategy,)
+        if db.vehicle == "full":
+            from controller.full_car_node import corner_strategies
+
+            names = corner_strategies(args.strategy, db)
+        elif args.strategy not in db.strategy_ids:
             raise ConfigError(
                 f"unknown strategy {args.strategy!r}; choose from {', '.join(db.strategy_ids)}"
             )
@@ -350,6 +376,10 @@ def main(argv: list[str] | None = None) -> int:
                 trace = open(args.trace, "w", buffering=1 << 16)  # noqa: SIM115 - closed at exit
             except OSError as exc:
                 raise ConfigError(f"cannot write trace {args.trace}: {exc.strerror}") from None
+        if db.vehicle == "full":
+            from controller.full_car_node import FullCarControllerNode
+
+            return FullCarControllerNode(db, bus, names, lockstep=args.lockstep, trace=trace)
         return ControllerNode(
             db, bus, ControllerParams(strategy=args.strategy), lockstep=args.lockstep, trace=trace
         )

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import threading
+from typing import Any
 
 import can
 
@@ -53,6 +54,10 @@ class EcuNode(NodeBase):
     """EcuDriver behind the bus."""
 
     NAME = "ECU"
+    invalid_duty: Any = float("nan")
+    """What the driver gets for a command that failed its E2E check."""
+    duty_signal = "PwmDuty"
+    """The signal duty_pct shows."""
 
     def __init__(
         self,
@@ -64,14 +69,12 @@ class EcuNode(NodeBase):
         spin_ns: int = 0,
     ) -> None:
         super().__init__(db, bus, lockstep)
-        self.driver = EcuDriver(params or EcuParams())
+        self.init_vehicle(params or EcuParams())
         tick_s = self.driver.params.tick_s
-        state_period_s = db.cycle_time_s(signals.DAMPER_STATE)
+        state_period_s = db.cycle_time_s(self.state_message)
         self.div = steps_per_period(state_period_s, tick_s, "DAMPER_STATE period")
-        self.cmd_codec = FrameCodec(db, signals.DAMPER_CMD)
-        self.state_codec = FrameCodec(db, signals.DAMPER_STATE)
         self.loop = self.make_fixed_rate_loop(tick_s, overrun, spin_ns, "ecu")
-        self._pending: tuple[float, bool] | None = None
+        self._pending: tuple[Any, bool] | None = None
         self._pending_rx_ns = 0
         self.echo_cmd = 0
         self.echo_sensor = 0
@@ -82,7 +85,36 @@ class EcuNode(NodeBase):
         self._start_ns: int | None = None
         self.duty_pct = 0.0
         """PwmDuty of the last DAMPER_CMD that passed its E2E check (%)."""
-        self.attach_xcp(xcp_map.SLAVE)
+        if db.vehicle == "quarter":  # the full-car DBCs have no XCP frames (yet)
+            self.attach_xcp(xcp_map.SLAVE)
+
+    # -- the vehicle (the full car's node overrides these) ----------------------------------
+
+    def init_vehicle(self, params: EcuParams) -> None:
+        """The one-channel driver, DAMPER_CMD in and DAMPER_STATE out."""
+        self.driver: Any = EcuDriver(params)
+        self.cmd_codec = FrameCodec(self.db, signals.DAMPER_CMD)
+        self.state_codec = FrameCodec(self.db, signals.DAMPER_STATE)
+        self.state_message = signals.DAMPER_STATE
+        """The message whose cycle time is the state's period."""
+
+    def command_duty(self, values: dict[str, float]) -> Any:
+        """The duty (%) a decoded command carries, as the driver takes it."""
+        return values["PwmDuty"]
+
+    def state_frames(self) -> list[can.Message]:
+        """The frames of one state publication."""
+        status = self.driver.status()
+        values: dict[str, float] = {
+            "EchoCmdCounter": self.echo_cmd,
+            "EchoSensorCounter": self.echo_sensor,
+            "Current": status.current_a,
+            "TargetCurrent": status.target_current_a,
+            "DamperState": int(status.state),
+        }
+        for bit, name in FAULT_SIGNALS.items():
+            values[name] = (status.fault_bits >> bit) & 1
+        return [self.state_codec.encode(values)]
 
     def apply_param(self, name: str, value: float) -> None:
         self.driver.set_param(name, value)
@@ -111,7 +143,7 @@ class EcuNode(NodeBase):
                 return None  # no new data: the tick runs without a command
         elif state is not E2EState.OK:
             if not self.lockstep:
-                self._pending = (float("nan"), False)
+                self._pending = (self.invalid_duty, False)
                 self._pending_rx_ns = now_ns
             return None
         values = self.cmd_codec.decode(msg)
@@ -125,8 +157,9 @@ class EcuNode(NodeBase):
         # first was not the controller's (a foreign frame that passed E2E); this one is the
         # command for the plant's sample. Without it the ECU answered the foreign echo for
         # ever and the lockstep run stood still.
-        self._pending = (values["PwmDuty"], True)
-        self.duty_pct = values["PwmDuty"]
+        duty = self.command_duty(values)
+        self._pending = (duty, True)
+        self.duty_pct = values[self.duty_signal]
         self._pending_rx_ns = now_ns
         self.echo_cmd, self.echo_sensor = key
         self.strategy_id = int(values["Strategy"])
@@ -135,17 +168,8 @@ class EcuNode(NodeBase):
     # -- send -----------------------------------------------------------------------------
 
     def publish_state(self) -> None:
-        status = self.driver.status()
-        values: dict[str, float] = {
-            "EchoCmdCounter": self.echo_cmd,
-            "EchoSensorCounter": self.echo_sensor,
-            "Current": status.current_a,
-            "TargetCurrent": status.target_current_a,
-            "DamperState": int(status.state),
-        }
-        for bit, name in FAULT_SIGNALS.items():
-            values[name] = (status.fault_bits >> bit) & 1
-        self.send(self.state_codec.encode(values))
+        for frame in self.state_frames():
+            self.send(frame)
         self.stale_input = self.driver.in_failsafe
 
     def _step_driver(self, now_ns: int) -> None:
@@ -230,13 +254,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
 
     def build(args: argparse.Namespace, db: BenchDatabase, bus: can.BusABC) -> EcuNode:
+        node_class = EcuNode
+        if db.vehicle == "full":
+            from ecu_sim.full_car_node import FullCarEcuNode
+
+            node_class = FullCarEcuNode
         params = EcuParams(
             mode=args.mode,
             lag_tau_s=args.lag_ms / 1e3,
             dead_time_s=args.dead_time_ms / 1e3,
             cmd_timeout_s=args.timeout_ms / 1e3,
         )
-        return EcuNode(
+        return node_class(
             db,
             bus,
             params,

@@ -45,7 +45,7 @@ import threading
 import time
 from collections import deque
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 import can
 
@@ -82,6 +82,8 @@ class PlantNode(NodeBase):
     """QuarterCar (or an FMU: ``plant``) + road + sensors behind the bus."""
 
     NAME = "PLANT"
+    trace_header = TRACE_HEADER
+    """The first line of --trace."""
 
     def __init__(
         self,
@@ -99,6 +101,44 @@ class PlantNode(NodeBase):
         plant: FmuPlant | None = None,
     ) -> None:
         super().__init__(db, bus, lockstep)
+        self.step_s = step_s
+        self.road = self.init_vehicle(road, sensors, seed, publish_truth, plant)
+        self.current_a = self.no_current()
+        self.damper_state = 0
+        self.sample_counter = 0
+        self._sent_ns = [0] * 16
+        self._last_echo: int | None = None
+        self._rx_echo: int | None = None
+        """The echo of the last DAMPER_STATE received in range (acted on or not)."""
+        self._answered: int | None = None
+        self.trace = trace
+        self.overrun_policy = overrun
+        self.loop = self.make_fixed_rate_loop(step_s, overrun, spin_ns, "plant")
+        for state_id in self.state_frame_ids:
+            self.handlers[state_id] = self._on_damper_state
+        self._state_checks = [self.checkers[i] for i in self.state_frame_ids]
+        self._state_check = self._state_checks[0]
+        """The (first) state frame's check: the quarter car's only one."""
+        self._published: deque[int] = deque(maxlen=PUBLISHED_ECHOES)
+        """The sample counters published last: a DAMPER_STATE may echo one of them."""
+        self._start_ns: int | None = None
+        self.failsafe_damping = False
+        """True while the plant applies 0 A because DAMPER_STATE missed its deadline."""
+        self.failsafe_entries = 0
+        self.failsafe_reason: str | None = None
+        """Why the plant is in FAILSAFE (its FMU failed), or None."""
+        self.failsafe_since_s: float | None = None
+        """Plant time (s) of the step that failed."""
+        if trace is not None:
+            trace.write(self.trace_header)
+
+    # -- the vehicle (the full car's node overrides these) ----------------------------------
+
+    def init_vehicle(
+        self, road: Road, sensors: str, seed: int, publish_truth: bool, plant: FmuPlant | None
+    ) -> Road:
+        """The quarter car (or the FMU), its sensors and frames; returns the road."""
+        db, step_s = self.db, self.step_s
         self.plant: QuarterCar | FmuPlant
         if plant is None:
             self.plant = QuarterCar(QuarterCarParams(), step_s)
@@ -111,41 +151,20 @@ class PlantNode(NodeBase):
             self.plant = plant
             if plant.makes_own_road:
                 road = FmuOwnRoad(plant.name)
-        self.road = road
-        self.step_s = step_s
         sensor_period_s = db.cycle_time_s(signals.SENS_ACCEL)
         self.div = steps_per_period(sensor_period_s, step_s, "sensor period")
         self.sensors = SensorBank(sensor_profile(sensors), sensor_period_s, seed)
         self.accel = FrameCodec(db, signals.SENS_ACCEL)
         self.load_travel = FrameCodec(db, signals.SENS_LOAD_TRAVEL)
         self.state_codec = FrameCodec(db, signals.DAMPER_STATE)
-        self.truth = FrameCodec(db, signals.PLANT_TRUTH) if publish_truth else None
-        self.current_a = 0.0
-        self.damper_state = 0
-        self.sample_counter = 0
-        self._sent_ns = [0] * 16
-        self._last_echo: int | None = None
-        self._rx_echo: int | None = None
-        """The echo of the last DAMPER_STATE received in range (acted on or not)."""
-        self._answered: int | None = None
-        self.trace = trace
-        self.overrun_policy = overrun
-        self.loop = self.make_fixed_rate_loop(step_s, overrun, spin_ns, "plant")
-        self.handlers[self.state_codec.frame_id] = self._on_damper_state
-        self._state_check = self.checkers[self.state_codec.frame_id]
+        self.state_frame_ids: tuple[int, ...] = (self.state_codec.frame_id,)
         self._state_plausibility = PlausibilityCheck(db, signals.DAMPER_STATE)
-        self._published: deque[int] = deque(maxlen=PUBLISHED_ECHOES)
-        """The sample counters published last: a DAMPER_STATE may echo one of them."""
-        self._start_ns: int | None = None
-        self.failsafe_damping = False
-        """True while the plant applies 0 A because DAMPER_STATE missed its deadline."""
-        self.failsafe_entries = 0
-        self.failsafe_reason: str | None = None
-        """Why the plant is in FAILSAFE (its FMU failed), or None."""
-        self.failsafe_since_s: float | None = None
-        """Plant time (s) of the step that failed."""
-        if trace is not None:
-            trace.write(TRACE_HEADER)
+        self.truth = FrameCodec(db, signals.PLANT_TRUTH) if publish_truth else None
+        return road
+
+    def no_current(self) -> Any:
+        """The valve current of fail-safe damping (0 A, hard) and of the start."""
+        return 0.0
 
     # -- receive --------------------------------------------------------------------------
 
@@ -155,13 +174,14 @@ class PlantNode(NodeBase):
             self._start_ns = now_ns
         if self.failsafe_reason is not None:
             return  # the plant no longer steps: no current to protect
-        if self._state_check.poll(now_ns, self._start_ns):
+        late = [check.poll(now_ns, self._start_ns) for check in self._state_checks]
+        if any(late):
             if not self.failsafe_damping:
                 self.failsafe_damping = True
                 self.failsafe_entries += 1
                 self.stale_input = True
                 self.state = NodeState.DEGRADED
-            self.current_a = 0.0
+            self.current_a = self.no_current()
 
     def _plausible_state(self, values: dict[str, float], now_ns: int) -> bool:
         """A DAMPER_STATE the plant may act on: its currents within the DBC's plausibility
@@ -174,32 +194,51 @@ class PlantNode(NodeBase):
         trips the deadline)."""
         if not self._state_plausibility.check(values, now_ns * 1e-9):
             return False
-        echo = int(values["EchoSensorCounter"])
+        return self.plausible_echo(int(values["EchoSensorCounter"]))
+
+    def plausible_echo(self, echo: int) -> bool:
+        """An echo that names one of the samples published last, or the one before it
+        named too, or the first of the run (see _plausible_state)."""
         held = echo == self._rx_echo
         self._rx_echo = echo
         return self._last_echo is None or held or echo in self._published
 
-    def _on_damper_state(self, msg: can.Message, now_ns: int) -> None:
+    def usable_state(self, msg: can.Message, now_ns: int) -> bool:
+        """A state frame passes E2E (OK; REPEATED too in lockstep, the answer to a re-sent
+        sample); a failed one is counted by check_e2e."""
         state = self.check_e2e(msg, now_ns)
-        if state is not E2EState.OK and not (state is E2EState.REPEATED and self.lockstep):
+        return state is E2EState.OK or (state is E2EState.REPEATED and self.lockstep)
+
+    def refuse_state(self, msg: can.Message, implausible: bool) -> None:
+        """A state frame that passed E2E but is dropped: counted, and it does not meet the
+        deadline."""
+        if implausible:
+            self.implausible += 1
+        else:
+            self.count_bad()
+        self.checkers[msg.arbitration_id].refuse()
+
+    def _on_damper_state(self, msg: can.Message, now_ns: int) -> None:
+        if not self.usable_state(msg, now_ns):
             return
         values = self.state_codec.decode(msg)
         if values is None:
-            self.count_bad()
-            self._state_check.refuse()
+            self.refuse_state(msg, implausible=False)
             return
         if not self._plausible_state(values, now_ns):
-            self.implausible += 1
-            self._state_check.refuse()  # a dropped state does not meet the deadline
+            self.refuse_state(msg, implausible=True)
             return
+        self.current_a = values["Current"]
+        self.damper_state = int(values["DamperState"])
+        self.accept_state(int(values["EchoSensorCounter"]), now_ns)
+
+    def accept_state(self, echo: int, now_ns: int) -> None:
+        """A state applied: fail-safe damping ends; its echo's turnaround is measured once."""
         if self.failsafe_damping:
             self.failsafe_damping = False
             self.stale_input = False
             if self.failsafe_reason is None:
                 self.state = NodeState.RUN
-        self.current_a = values["Current"]
-        self.damper_state = int(values["DamperState"])
-        echo = int(values["EchoSensorCounter"])
         if echo != self._last_echo:
             self._last_echo = echo
             self._answered = echo
@@ -362,7 +401,11 @@ class PlantNode(NodeBase):
 def build_parser() -> argparse.ArgumentParser:
     from bench.runtime.node_cli import node_parser
 
-    p = node_parser("rt_plant", "Real-time quarter-car plant node (publishes the four sensors).")
+    p = node_parser(
+        "rt_plant",
+        "Real-time plant node: the quarter car (four sensors) or, with a full-car DBC, the "
+        "full car (fifteen sensors).",
+    )
     p.add_argument("--road", help=f"road spec (see bench sil; default {DEFAULT_ROAD})")
     p.add_argument("--sensors", default="realistic", help="sensor profile: realistic or ideal")
     p.add_argument("--seed", type=int, default=1, help="sensor noise seed (1)")
@@ -422,13 +465,22 @@ def main(argv: list[str] | None = None) -> int:
         if args.step_us <= 0:
             raise ConfigError(f"--step-us must be > 0, got {args.step_us}")
         step_s = args.step_us / 1e6
-        plant = make_plant(args.fmu, args.fmu_map, step_s)
-        try:
-            road = plant_road(args.road, plant)
-        except BaseException:
-            if plant is not None:
-                plant.close()
-            raise
+        node_class: type[PlantNode] = PlantNode
+        road: Any  # a Road, or the full car's WheelRoads
+        if db.vehicle == "full":
+            from rt_plant.full_car_node import FullCarPlantNode, wheel_roads
+
+            if args.fmu is not None or args.fmu_map is not None:
+                raise ConfigError("--fmu is a quarter-car plant; it does not apply to the full car")
+            node_class, plant, road = FullCarPlantNode, None, wheel_roads(args.road)
+        else:
+            plant = make_plant(args.fmu, args.fmu_map, step_s)
+            try:
+                road = plant_road(args.road, plant)
+            except BaseException:
+                if plant is not None:
+                    plant.close()
+                raise
         trace = None
         if args.trace:
             try:
@@ -437,7 +489,7 @@ def main(argv: list[str] | None = None) -> int:
                 if plant is not None:
                     plant.close()
                 raise ConfigError(f"cannot write trace {args.trace}: {exc.strerror}") from None
-        return PlantNode(
+        return node_class(
             db,
             bus,
             road,

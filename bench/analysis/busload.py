@@ -13,8 +13,9 @@ Definitions (all times in s, loads as a share 0..1 of ``bitrate_bps``):
 * rate: ``(count - 1) / (last - first)`` of that message's timestamps in the window, so start-up
   does not dilute it; mean period is its inverse; jitter is over the successive differences;
 * load: sum of the frames' bits in the window / (window * bitrate). Error frames are counted
-  but not in the load; remote frames count as frames without data; CAN FD frames are counted
-  apart (the classic frame model does not apply to them);
+  but not in the load; remote frames count as frames without data; a CAN FD frame counts as
+  its time on the bus (`bench.contract.frames.frame_time_s`, data phase at the data bitrate
+  when it switches) in bits at the nominal rate, so it is in the load as the DBC counts it;
 * DBC load: the default profile's cyclic messages (`BenchDatabase.bus_load`) plus the on-demand
   ones that appear in the frames, at their GenMsgCycleTime;
 * XCP (the DBC's XCP request and response messages, bench.contract.signals.XCP_MESSAGES): on
@@ -37,7 +38,7 @@ import numpy as np
 from bench.contract import signals
 from bench.contract.dbc import BenchDatabase
 from bench.contract.errors import ConfigError, DbcError
-from bench.contract.frames import frame_bits
+from bench.contract.frames import frame_bits, frame_time_s
 from bench.runtime.receive import Receiver
 
 DEFAULT_BITRATE_BPS = 500_000
@@ -58,9 +59,10 @@ class MessageStats:
     period_max_dev_s: float
     min_period_s: float
     max_period_s: float
-    bits_nominal: int
-    """Bits of all its frames in the window, no stuff bits."""
-    bits_worst: int
+    bits_nominal: float
+    """Bits of all its frames in the window, no stuff bits (a CAN FD frame's in bits at the
+    nominal rate: fd_equivalent_bits)."""
+    bits_worst: float
     """Bits of all its frames in the window, worst-case stuff bits."""
     dbc_rate_hz: float | None = None
     """1 / GenMsgCycleTime when the DBC has the message as cyclic."""
@@ -83,14 +85,14 @@ class BusStats:
     error_frames: int
     remote_frames: int
     fd_frames: int
-    bits_nominal: int
-    bits_worst: int
+    bits_nominal: float
+    bits_worst: float
     messages: list[MessageStats] = field(default_factory=list)
     dbc_load_nominal: float | None = None
     dbc_load_worst: float | None = None
-    xcp_bits_nominal: int = 0
+    xcp_bits_nominal: float = 0
     """Bits of the XCP frames in the window (included in bits_nominal)."""
-    xcp_bits_worst: int = 0
+    xcp_bits_worst: float = 0
 
     @property
     def load_nominal(self) -> float:
@@ -145,7 +147,7 @@ class BusStats:
         return _share(bits, self.duration_s, self.bitrate_bps)
 
 
-def _share(bits: int, duration_s: float, bitrate_bps: float) -> float:
+def _share(bits: float, duration_s: float, bitrate_bps: float) -> float:
     return bits / (duration_s * bitrate_bps) if duration_s > 0 else math.nan
 
 
@@ -162,6 +164,24 @@ def message_frame_bits(msg: can.Message, stuffing: str) -> int:
     """Bits of one classic frame as `frame_bits` counts them (remote: no data)."""
     dlc = 0 if msg.is_remote_frame else msg.dlc
     return frame_bits(dlc, extended=msg.is_extended_id, stuffing=stuffing)
+
+
+def fd_equivalent_bits(
+    msg: can.Message, bitrate_bps: float, data_bps: float, stuffing: str
+) -> float:
+    """One CAN FD frame's time on the bus (bench.contract.frames.frame_time_s) in bits at the
+    nominal rate (fractional where the data phase is faster): the unit the load of the
+    classic frames is counted in."""
+    time_s = frame_time_s(
+        len(msg.data),
+        fd=True,
+        brs=bool(msg.bitrate_switch),
+        extended=bool(msg.is_extended_id),
+        nominal_bps=bitrate_bps,
+        data_bps=data_bps,
+        stuffing=stuffing,
+    )
+    return time_s * bitrate_bps
 
 
 def dbc_load(
@@ -188,11 +208,14 @@ def analyze(
     duration_s: float | None = None,
     skip_s: float = 0.0,
     trim_s: float = 0.0,
+    data_bitrate_bps: float | None = None,
 ) -> BusStats:
     """Statistics of ``frames`` (in timestamp order, as a capture or log has them).
 
     ``duration_s``: the window of a live capture (default: first to last frame, narrowed by
     ``skip_s`` and ``trim_s``). ``db`` names the messages and gives the DBC comparison.
+    CAN FD frames count with their data phase at ``data_bitrate_bps`` (default: the DBC's
+    BaudrateCANFD, else 2 Mbit/s) when they switch bit rate.
     """
     if not bitrate_bps > 0 or math.isinf(bitrate_bps):
         raise ConfigError(f"bitrate must be a positive number of bit/s, not {bitrate_bps}")
@@ -212,10 +235,11 @@ def analyze(
     if duration_s is not None:
         window_s = duration_s
     errors = remote = fd = 0
-    total_nominal = total_worst = 0
+    data_bps = data_bitrate_bps or (db.data_bitrate_bps if db is not None else 2_000_000)
+    total_nominal = total_worst = 0.0
     times: dict[tuple[int, bool], list[float]] = {}
     last_dlc: dict[tuple[int, bool], int] = {}
-    bits: dict[tuple[int, bool], list[int]] = {}
+    bits: dict[tuple[int, bool], list[float]] = {}
     for f in all_frames:
         if f.is_error_frame:
             errors += 1
@@ -223,13 +247,12 @@ def analyze(
         key = (f.arbitration_id, bool(f.is_extended_id))
         if f.is_fd:
             fd += 1
-            times.setdefault(key, []).append(f.timestamp)
-            last_dlc[key] = f.dlc
-            bits.setdefault(key, [0, 0])
-            continue
-        if f.is_remote_frame:
-            remote += 1
-        nominal, worst = message_frame_bits(f, "none"), message_frame_bits(f, "worst")
+            nominal = fd_equivalent_bits(f, bitrate_bps, data_bps, "none")
+            worst = fd_equivalent_bits(f, bitrate_bps, data_bps, "worst")
+        else:
+            if f.is_remote_frame:
+                remote += 1
+            nominal, worst = message_frame_bits(f, "none"), message_frame_bits(f, "worst")
         total_nominal += nominal
         total_worst += worst
         times.setdefault(key, []).append(f.timestamp)
@@ -239,7 +262,7 @@ def analyze(
         acc[1] += worst
     by_key = {} if db is None else {(m.frame_id, m.is_extended_frame): m for m in db.db.messages}
     messages = []
-    xcp_nominal = xcp_worst = 0
+    xcp_nominal = xcp_worst = 0.0
     for key in sorted(times):
         ts = np.asarray(times[key], dtype=np.float64)
         m = by_key.get(key)
@@ -335,7 +358,7 @@ def format_stats(stats: BusStats) -> str:
         )
     lines.append(
         f"window {stats.duration_s:.2f} s, {stats.frames} frames, {stats.error_frames} error "
-        f"frames, {stats.remote_frames} remote, {stats.fd_frames} CAN FD (not in the load)"
+        f"frames, {stats.remote_frames} remote, {stats.fd_frames} CAN FD"
     )
     lines.append(
         f"bus load at {stats.bitrate_bps:g} bit/s from the frames: "

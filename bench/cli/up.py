@@ -38,9 +38,22 @@ def register(sub: argparse._SubParsersAction) -> None:
         "else udp_multicast on this host, or any python-can interface by flags), watch their "
         "heartbeats, show their status, stop them on Ctrl-C or after --duration.",
     )
+    p.add_argument(
+        "--vehicle",
+        choices=("quarter", "full"),
+        default="quarter",
+        help="quarter: the paper's corner (default); full: the 7-DOF car on CAN FD "
+        "(dbc/full_car_fd.dbc unless --dbc)",
+    )
     p.add_argument("--duration", type=DURATION_S, help="run this many seconds, then stop")
-    p.add_argument("--strategy", default="skyhook", help="controller strategy (skyhook)")
-    p.add_argument("--road", help=f"road spec ({DEFAULT_ROAD})")
+    p.add_argument(
+        "--strategy",
+        default="skyhook",
+        help="controller strategy (skyhook); full car: one law or four FL/FR/RL/RR joined by '/'",
+    )
+    p.add_argument(
+        "--road", help=f"road spec ({DEFAULT_ROAD}); full car: a wheel-road spec (see bench sil)"
+    )
     p.add_argument("--sensors", default="realistic", help="sensor profile: realistic or ideal")
     p.add_argument("--seed", type=SEED, default=1, help="sensor noise seed, >= 0 (1)")
     p.add_argument(
@@ -163,8 +176,8 @@ def _warn_about_the_setup(args: argparse.Namespace) -> None:
     from bench.sim.config import SilConfig
     from bench.sim.setup_check import PREVIEW_S, preview_warnings
 
-    if args.fmu is not None:
-        return
+    if args.fmu is not None or args.vehicle == "full":
+        return  # the full car's set-up warnings live in bench sil --vehicle full (not yet here)
     try:
         duration_s = min(args.duration or PREVIEW_S, PREVIEW_S)
         config = SilConfig(road=args.road or DEFAULT_ROAD, duration_s=duration_s, settle_s=0.0,
@@ -210,6 +223,7 @@ def run(args: argparse.Namespace) -> int:
         node_args=args.node_arg,
         args_of_node={"PLANT": args.plant_arg, "ECU": args.ecu_arg, "CTRL": args.ctrl_arg},
         dbc=args.dbc,
+        vehicle=args.vehicle,
         force=args.force,
     )
     return run_rig(options, bus_config_from_args(args))

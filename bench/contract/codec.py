@@ -20,7 +20,17 @@ from bench.contract.quantize import Quantizer
 class FrameCodec:
     """Encode and decode one message of the DBC with its alive counter and CRC."""
 
-    __slots__ = ("_saturate", "counter", "data_id", "dlc", "frame_id", "message", "name")
+    __slots__ = (
+        "_saturate",
+        "brs",
+        "counter",
+        "data_id",
+        "dlc",
+        "frame_id",
+        "is_fd",
+        "message",
+        "name",
+    )
 
     def __init__(self, db: BenchDatabase, name: str) -> None:
         self.message: Message = db.message(name)
@@ -28,6 +38,9 @@ class FrameCodec:
         self.frame_id = int(self.message.frame_id)
         self.dlc = int(self.message.length)
         self.data_id = db.e2e_data_id(name)
+        self.is_fd = bool(self.message.is_fd)
+        """A CAN FD frame (VFrameFormat *CAN_FD); brs: with bit-rate switch (CANFD_BRS)."""
+        self.brs = db.is_brs(self.message)
         self.counter = 0
         self._saturate: dict[str, Quantizer] = {
             s.name: db.quantizer(name, s.name)
@@ -47,7 +60,13 @@ class FrameCodec:
             physical[key] = q(value) if q is not None else value
         data = bytearray(self.message.encode(physical, scaling=True, padding=False, strict=False))
         protect(self.data_id, data)
-        return can.Message(arbitration_id=self.frame_id, data=data, is_extended_id=False)
+        return can.Message(
+            arbitration_id=self.frame_id,
+            data=data,
+            is_extended_id=False,
+            is_fd=self.is_fd,
+            bitrate_switch=self.brs,
+        )
 
     def decode(self, msg: can.Message) -> dict[str, float] | None:
         """Physical values (choices as numbers), or None when length or layout is wrong."""

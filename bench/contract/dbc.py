@@ -168,6 +168,19 @@ class BenchDatabase:
         except KeyError:
             raise DbcError(f"{self.path}: no cyclic message carries {signal_name}") from None
 
+    def received_cyclic(self, node: str) -> tuple[str, ...]:
+        """The cyclic messages ``node`` reads, each with an E2E receive check: the quarter
+        car's signals.RECEIVED_CYCLIC, or the frames of a full-car profile that carry the
+        node's signals.FULL_CAR_RECEIVED_SIGNALS."""
+        if self.vehicle == "quarter":
+            return signals.RECEIVED_CYCLIC.get(node, ())
+        names: list[str] = []
+        for signal_name in signals.FULL_CAR_RECEIVED_SIGNALS.get(node, ()):
+            message = self.signal_message(signal_name)
+            if message not in names:
+                names.append(message)
+        return tuple(names)
+
     @property
     def is_fd(self) -> bool:
         """True when any message is a CAN FD frame: the bus must carry FD."""

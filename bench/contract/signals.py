@@ -148,6 +148,17 @@ FULL_CAR_SIGNALS: tuple[str, ...] = (
     *(f"{s}{c}" for c in FULL_CAR_CORNERS for s in FULL_CAR_CHANNEL_SIGNALS),
 )
 """Every signal of the full car's loop, each in exactly one cyclic message of a full-car DBC."""
+FULL_CAR_STATE_SIGNALS: tuple[str, ...] = tuple(
+    f"{s}{c}" for c in FULL_CAR_CORNERS for s in FULL_CAR_CHANNEL_SIGNALS
+)
+"""The four damper channels' state signals, channel by channel."""
+FULL_CAR_RECEIVED_SIGNALS: dict[str, tuple[str, ...]] = {
+    "PLANT": FULL_CAR_STATE_SIGNALS,
+    "ECU": tuple(f"PwmDuty{c}" for c in FULL_CAR_CORNERS),
+    "CTRL": FULL_CAR_SENSOR_SIGNALS,
+}
+"""The full car's RECEIVED_CYCLIC, by signal: each node reads (with an E2E receive check) the
+frames of its profile that carry these."""
 
 
 class DamperState(IntEnum):

@@ -82,6 +82,8 @@ class RigOptions:
     args_of_node: Mapping[str, Sequence[str]] = field(default_factory=dict)
     """Extra arguments per node (PLANT, ECU, CTRL)."""
     dbc: str | None = None
+    vehicle: str = "quarter"
+    """quarter or full: the DBC must describe it (full without dbc: dbc/full_car_fd.dbc)."""
     force: bool = False
     """Start even when another bench's heartbeats are heard on the bus."""
 
@@ -107,21 +109,24 @@ def run_rig(
     from bench.contract.errors import ConfigError
     from bench.contract.faults import parse_fault_spec
     from bench.rig.recorder import check_output_path
-    from bench.runtime.bus import open_bus
+    from bench.runtime.bus import for_fd, open_bus, require_fd
     from controller.strategies import STRATEGY_NAMES
     from rt_plant.road import make_road
 
     out = out or sys.stdout
     err = err or sys.stderr
-    if options.strategy not in STRATEGY_NAMES:
+    db = load_database(options.dbc, vehicle=options.vehicle)
+    if db.vehicle == "full":
+        _check_full_car(options, db)
+    elif options.strategy not in STRATEGY_NAMES:
         raise ConfigError(
             f"unknown strategy {options.strategy!r}; choose from {', '.join(STRATEGY_NAMES)}"
         )
-    if options.road is not None:
+    elif options.road is not None:
         make_road(options.road)  # a bad spec fails here, in one line, before any process starts
     if options.fmu_map is not None and options.fmu is None:
         raise ConfigError("--fmu-map needs --fmu")
-    db = load_database(options.dbc)
+    config = for_fd(config, db.is_fd)
     schedule = [parse_fault_spec(text, db) for text in options.faults]
     for spec in schedule:
         if spec.node is not None and spec.node in options.left_out:
@@ -136,15 +141,32 @@ def run_rig(
     if options.record is not None:
         check_output_path(options.record)
     bus = open_bus(config)
-    if not options.force:
-        try:
+    try:
+        if db.is_fd:
+            require_fd(bus, config, db.path.name)
+        if not options.force:
             _refuse_a_running_bench(bus, db, config, options.left_out)
-        except BaseException:
-            bus.shutdown()
-            raise
+    except BaseException:
+        bus.shutdown()
+        raise
 
     stop_signals = stop_on_signals()
     return _Session(options, config, db, bus, schedule, out, err, stop_signals).run()
+
+
+def _check_full_car(options: RigOptions, db: BenchDatabase) -> None:
+    """The full car's options, in one line each before any process starts: its strategy (one
+    law or four FL/FR/RL/RR), its wheel-road spec, and what it does not have yet."""
+    from bench.contract.errors import ConfigError
+    from controller.full_car_node import corner_strategies
+    from rt_plant.full_car_node import wheel_roads
+
+    corner_strategies(options.strategy, db)
+    wheel_roads(options.road)
+    if options.fmu is not None:
+        raise ConfigError("--fmu is a quarter-car plant; it does not apply to --vehicle full")
+    if options.publish_truth:
+        raise ConfigError("--publish-truth is not there yet for --vehicle full")
 
 
 def _refuse_a_running_bench(

@@ -89,6 +89,30 @@ class SignalStats:
         return math.sqrt(max(0.0, self.total_sq / self.count - mean * mean))
 
 
+_KEY_SIGNALS = {
+    "body_accel": "BodyAccel",
+    "wheel_load": "WheelLoad",
+    "spring_travel": "SpringTravel",
+    "current": "Current",
+    "damper_state": "DamperState",
+}
+_KEY_MESSAGES = {
+    "body_accel": signals.SENS_ACCEL,
+    "wheel_load": signals.SENS_LOAD_TRAVEL,
+    "spring_travel": signals.SENS_LOAD_TRAVEL,
+    "current": signals.DAMPER_STATE,
+    "damper_state": signals.DAMPER_STATE,
+}
+
+
+def key_signals(db: BenchDatabase) -> dict[str, tuple[str, str]]:
+    """The view's key figures -> (message, signal): the quarter car's, or the full car's
+    front-left corner (BodyAccelFL, WheelLoadFL, ...) in whichever frames its profile has."""
+    if db.vehicle == "quarter":
+        return {k: (_KEY_MESSAGES[k], name) for k, name in _KEY_SIGNALS.items()}
+    return {k: (db.signal_message(f"{name}FL"), f"{name}FL") for k, name in _KEY_SIGNALS.items()}
+
+
 class BusView:
     """Feeds on every frame; keeps node status and key signal statistics."""
 
@@ -101,9 +125,10 @@ class BusView:
         self.nodes = {name: NodeView(name, saturates=saturating) for name in NODES}
         codecs = {n: FrameCodec(db, signals.STATUS_MESSAGE_OF_NODE[n]) for n in NODES}
         self._status_codecs = {codec.frame_id: (n, codec) for n, codec in codecs.items()}
-        self.accel = FrameCodec(db, signals.SENS_ACCEL)
-        self.load = FrameCodec(db, signals.SENS_LOAD_TRAVEL)
-        self.state = FrameCodec(db, signals.DAMPER_STATE)
+        self._key: dict[int, list[tuple[str, str]]] = {}
+        """Frame id -> (figure, signal) of the key signals it carries."""
+        for figure, (message, signal) in key_signals(db).items():
+            self._key.setdefault(db.message(message).frame_id, []).append((figure, signal))
         self.body_accel = SignalStats()
         self.wheel_load = SignalStats()
         self.spring_travel = SignalStats()
@@ -115,9 +140,7 @@ class BusView:
             db,
             [
                 *(signals.STATUS_MESSAGE_OF_NODE[n] for n in NODES),
-                signals.SENS_ACCEL,
-                signals.SENS_LOAD_TRAVEL,
-                signals.DAMPER_STATE,
+                *dict.fromkeys(message for message, _ in key_signals(db).values()),
             ],
         )
         """The receive check of every frame the view uses."""
@@ -152,15 +175,12 @@ class BusView:
                 elif node._rate_ref is None:
                     node._rate_ref = (now_s, steps)
             return
-        if fid == self.accel.frame_id:
-            self.body_accel.add(values["BodyAccel"])
-        elif fid == self.load.frame_id:
-            self.wheel_load.add(values["WheelLoad"])
-            self.spring_travel.add(values["SpringTravel"])
-        elif fid == self.state.frame_id:
-            self.current.add(values["Current"])
-            self.damper_state = int(values["DamperState"])
-            self.state_counts[self.damper_state] += 1
+        for figure, signal in self._key.get(fid, ()):
+            if figure == "damper_state":
+                self.damper_state = int(values[signal])
+                self.state_counts[self.damper_state] += 1
+            else:
+                getattr(self, figure).add(values[signal])
 
     def strategy(self) -> str:
         node = self.nodes["CTRL"]

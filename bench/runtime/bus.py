@@ -250,3 +250,41 @@ def open_bus(config: BusConfig, **extra: Any) -> can.BusABC:
     for record in held.records:
         can_log.handle(record)
     return bus
+
+
+FD_MTU = 72
+"""The MTU of a SocketCAN device that carries CAN FD frames (CANFD_MTU; classic: 16)."""
+
+
+def for_fd(config: BusConfig, fd: bool) -> BusConfig:
+    """The config a DBC with CAN FD frames (``fd``) needs: socketcan opened with fd=True
+    (python-can then sets CAN_RAW_FD_FRAMES) unless the options say otherwise; udp_multicast
+    carries FD by default; other interfaces as given (require_fd judges them)."""
+    if not fd or config.interface != "socketcan" or "fd" in config.kwargs:
+        return config
+    return BusConfig(
+        config.interface, config.channel, {**config.kwargs, "fd": True}, config.source,
+        config.fell_back,
+    )  # fmt: skip
+
+
+def require_fd(bus: can.BusABC, config: BusConfig, dbc_name: str) -> None:
+    """BusError in one line when an opened bus cannot carry the CAN FD frames of ``dbc_name``:
+    a SocketCAN device with a classic MTU, or an interface that python-can opened for
+    classic CAN only (its ``protocol`` CAN_20: the virtual interface, udp_multicast with
+    fd=False, ...)."""
+    if config.interface == "socketcan":
+        try:
+            mtu = int(Path("/sys/class/net", config.channel, "mtu").read_text())
+        except (OSError, ValueError):
+            mtu = None
+        if mtu is not None and mtu < FD_MTU:
+            raise BusError(
+                f"{config.channel} carries classic CAN only (MTU {mtu}) and {dbc_name} has CAN "
+                f"FD frames: ip link set {config.channel} mtu {FD_MTU} (scripts/setup_vcan.sh)"
+            )
+    if getattr(bus, "protocol", None) == can.CanProtocol.CAN_20:
+        raise BusError(
+            f"{config.describe()} carries classic CAN only and {dbc_name} has CAN FD frames; "
+            "use an FD interface (udp_multicast, socketcan with MTU 72) or a classic-CAN DBC"
+        )

@@ -125,7 +125,7 @@ class NodeBase:
         self.fault_ack = (0, 0, 0)
         """(Counter, FaultKind, FaultFrameId) of the last BENCH_FAULT applied (page 6)."""
         self.checkers: dict[int, E2EChecker] = {}
-        for name in signals.RECEIVED_CYCLIC.get(self.NAME, ()):
+        for name in db.received_cyclic(self.NAME):
             codec = FrameCodec(db, name)
             self.checkers[codec.frame_id] = E2EChecker(
                 name,

@@ -23,12 +23,19 @@ from typing import Protocol
 import can
 
 from bench.contract import signals
-from bench.contract.dbc import BenchDatabase, load_database
+from bench.contract.dbc import VEHICLES, BenchDatabase, load_database
 from bench.contract.errors import BenchError, BusError, ConfigError
 from bench.contract.protocol import NODE_OF_OPTION
 from bench.runtime import stop_signal
 from bench.runtime.args import OneLineArgumentParser, positive_float
-from bench.runtime.bus import BusConfig, add_bus_arguments, bus_config_from_args, open_bus
+from bench.runtime.bus import (
+    BusConfig,
+    add_bus_arguments,
+    bus_config_from_args,
+    for_fd,
+    open_bus,
+    require_fd,
+)
 from bench.runtime.presence import heard_heartbeats, listen_window_s
 from bench.runtime.receive import Receiver
 from bench.runtime.rt import GcFreeze, RtOptions, add_rt_arguments, apply_rt, resolve
@@ -50,6 +57,12 @@ def node_parser(prog: str, description: str) -> argparse.ArgumentParser:
     """Parser with the options every node takes; the node adds its own."""
     parser = OneLineArgumentParser(prog=prog, description=description)
     parser.add_argument("--dbc", help="DBC file (default: dbc/suspension.dbc or $BENCH_DBC)")
+    parser.add_argument(
+        "--vehicle",
+        choices=VEHICLES,
+        help="the vehicle the DBC must describe (default: the DBC's BenchVehicle); full "
+        "without --dbc: dbc/full_car_fd.dbc",
+    )
     parser.add_argument(
         "--lockstep",
         action="store_true",
@@ -156,8 +169,8 @@ def run_node(
     bus: can.BusABC | None = None
     node: RunnableNode | None = None
     try:
-        db = load_database(args.dbc)
-        config: BusConfig = bus_config_from_args(args)
+        db = load_database(args.dbc, vehicle=args.vehicle)
+        config: BusConfig = for_fd(bus_config_from_args(args), db.is_fd)
         if emulator and not config.is_virtual and not args.allow_real_bus:
             raise ConfigError(
                 f"{parser.prog} emulates a node and refuses to transmit on {config.describe()}; "
@@ -169,6 +182,8 @@ def run_node(
         )
         args.spin_us = rt.spin_us
         bus = open_bus(config)
+        if db.is_fd:
+            require_fd(bus, config, db.path.name)
         if not args.force:
             _refuse_a_twin(bus, db, parser.prog, config)
         node = build(args, db, bus)

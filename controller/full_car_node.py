@@ -1,0 +1,147 @@
+"""The controller node for the full car: ControllerNode (controller.node) with the full car's
+controller (controller.full_car: a law per corner, or the modal skyhook) in place of the quarter
+car's core. Event loop, E2E checks, deadline and safe commands, lockstep, hop time and status
+are the quarter car's; what differs is the vehicle:
+
+* a sample is complete when every sensor frame of the DBC profile (the FD profile's SENS_CAR,
+  the classic one's SENS_BODY and SENS_FL .. SENS_RR) has arrived with the same counter, each
+  through its E2E and plausibility check;
+* the command is DAMPER_CMD4, four duties, with the front-left law's strategy id; the safe
+  command is 0 % (hard) on all four;
+* the calibration (geometry, static loads) is the default car's, as `bench sil --vehicle full`
+  has it, so a lockstep run equals the SIL run bit for bit.
+
+Not there yet for the full car: WHEEL_LOAD_REQUEST4, runtime parameters and strategy changes
+(acknowledged as bad values), XCP.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+import can
+
+from bench.contract import signals
+from bench.contract.codec import FrameCodec
+from bench.contract.dbc import BenchDatabase
+from bench.contract.e2e import SampleIndex
+from bench.contract.errors import ConfigError
+from bench.contract.frame_group import FrameGroup
+from bench.contract.plausibility import PlausibilityCheck
+from controller.core import ControllerParams
+from controller.full_car import FULL_CAR_STRATEGIES, FullCarController, FullCarControllerParams
+from controller.node import ControllerNode
+
+DUTY_SIGNALS = tuple(f"PwmDuty{c}" for c in signals.FULL_CAR_CORNERS)
+TRACE_HEADER = (
+    "step,counter,rx_ns,"
+    + ",".join(s.lower() for s in signals.FULL_CAR_SENSOR_SIGNALS)
+    + ","
+    + ",".join(f"duty_{c.lower()}_pct" for c in signals.FULL_CAR_CORNERS)
+    + "\n"
+)
+
+
+def corner_strategies(text: str, db: BenchDatabase) -> tuple[str, ...]:
+    """--strategy of the full car: one law for all corners, or four (FL/FR/RL/RR), each of
+    FULL_CAR_STRATEGIES and of the DBC's Strategy values; ConfigError in one line."""
+    names = tuple(n.strip() for n in text.split("/"))
+    if len(names) not in (1, 4):
+        raise ConfigError(f"one strategy or four (FL/FR/RL/RR), got {text!r}")
+    for name in names:
+        if name not in FULL_CAR_STRATEGIES or name not in db.strategy_ids:
+            raise ConfigError(
+                f"unknown strategy {name!r}; choose from {', '.join(FULL_CAR_STRATEGIES)}"
+            )
+    return names if len(names) == 4 else names * 4
+
+
+class FullCarControllerNode(ControllerNode):
+    """FullCarController behind the bus; ``strategies`` one law or four (FL, FR, RL, RR)."""
+
+    trace_header = TRACE_HEADER
+
+    def __init__(
+        self,
+        db: BenchDatabase,
+        bus: can.BusABC,
+        strategies: tuple[str, ...] = ("skyhook",) * 4,
+        lockstep: bool = False,
+        trace: Any = None,
+    ) -> None:
+        self.strategies = strategies
+        super().__init__(db, bus, None, lockstep=lockstep, trace=trace)
+
+    def init_vehicle(self, params: ControllerParams | None) -> None:
+        db = self.db
+        period_s = db.cycle_time_s(db.signal_message("BodyAccelFL"))
+        names = self.strategies
+        self.car = FullCarController(
+            FullCarControllerParams(
+                base=replace(ControllerParams(strategy="skyhook"), sample_period_s=period_s),
+                strategy=names[0],
+                corner_strategies=names if len(set(names)) > 1 else None,
+            )
+        )
+        self.strategy_id = db.strategy_ids[names[0]]
+        self.sensor_frames = FrameGroup(db, signals.FULL_CAR_SENSOR_SIGNALS, key="Counter")
+        self.cmd = FrameCodec(db, signals.DAMPER_CMD4)
+        self._plausible = {
+            codec.frame_id: (
+                PlausibilityCheck(db, codec.name),
+                SampleIndex(db.cycle_time_s(codec.name)),
+            )
+            for codec in self.sensor_frames.codecs
+        }
+        for frame_id in self.sensor_frames.frame_ids:
+            self.handlers[frame_id] = self._on_sensor_frame
+        self._sensor_checks = tuple(self.checkers[i] for i in self.sensor_frames.frame_ids)
+        self._request_check = None
+        self._last_sample = None
+        self.duties = [0.0, 0.0, 0.0, 0.0]
+
+    def _on_sensor_frame(self, msg: can.Message, now_ns: int) -> None:
+        codec = self.sensor_frames.codec(msg.arbitration_id)
+        values = self._sensor_values(codec, msg, now_ns)
+        if values is None:
+            return
+        sample = self.sensor_frames.feed(codec.frame_id, values)
+        if sample is not None:
+            measured = [sample[name] for name in signals.FULL_CAR_SENSOR_SIGNALS]
+            self.sample_complete(int(sample["Counter"]), measured, now_ns)
+
+    def control(self, counter: int, sample: Any, rx_ns: int) -> dict[str, float]:
+        duties = self.car.step(sample)
+        self.duties = duties
+        self.duty_pct = duties[0]
+        return {
+            "EchoSensorCounter": counter,
+            "Strategy": self.strategy_id,
+            **dict(zip(DUTY_SIGNALS, duties, strict=True)),
+        }
+
+    def safe_command(self) -> dict[str, float]:
+        return {
+            "EchoSensorCounter": self.last_counter,
+            "Strategy": self.strategy_id,
+            **dict.fromkeys(DUTY_SIGNALS, 0.0),
+        }
+
+    def trace_line(self, counter: int, sample: Any, rx_ns: int) -> str:
+        return (
+            f"{self.step_count},{counter},{rx_ns},"
+            + ",".join(repr(v) for v in sample)
+            + ","
+            + ",".join(repr(d) for d in self.duties)
+            + "\n"
+        )
+
+    def apply_strategy(self, name: str) -> None:
+        raise ConfigError("the full car's controller takes no strategy change yet")
+
+    def apply_param(self, name: str, value: float) -> None:
+        raise ConfigError(f"the full car's controller takes no runtime parameter ({name}) yet")
+
+    def get_param(self, name: str) -> float:
+        raise ConfigError(f"the full car's controller takes no runtime parameter ({name}) yet")

@@ -1,0 +1,144 @@
+"""`bench up --vehicle full`: the three node processes with the full car over the CAN FD frames of
+dbc/full_car_fd.dbc on udp_multicast: every cyclic message at its DBC rate, the measured bus
+load against `bench dbc`'s FD-aware computation, E2E on the FD frames, lockstep equal to
+`bench sil --vehicle full` bit for bit, a classic-only interface refused."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+
+from bench.analysis.busload import analyze
+from bench.contract.dbc import load_database
+from bench.contract.e2e import crc_ok
+from bench.sim.full_car_config import FullCarSilConfig
+from bench.sim.full_car_loop import run_full_car_sil
+from tests.e2e.conftest import one_line_error, run_bench
+
+pytestmark = pytest.mark.e2e
+DB = load_database(vehicle="full")
+
+RATE_REL = 0.06
+"""Measured rate / DBC rate of each cyclic message over the window. Measured, 4 runs on 2 cores
+loaded by other test runs: 0.9997-1.0005 for every message in three; in one DAMPER_STATE4 at
+0.958 (the ECU stalled for more than 20 ticks and dropped the rest, as MAX_CATCH_UP_TICKS
+documents). Margin 1.4x over that run; a sender dropping every tenth frame, or running at
+2.2 instead of 2 ms, fails."""
+LOAD_REL = 0.05
+"""Measured load of the frames / the DBC's computed load for the same messages (issue 12: 5 %).
+Measured, 3 runs: 0.9999-1.000 nominal and worst case (23.85 % / 28.19 % against bench dbc's
+23.9 % / 28.2 %); a profile whose frames were counted as classic ones (17 % less) fails."""
+
+
+def _load_lines(text: str) -> tuple[float, float]:
+    m = re.search(r"bus load, default profile: ([\d.]+)% nominal, ([\d.]+)% worst", text)
+    assert m, text
+    return float(m.group(1)) / 100, float(m.group(2)) / 100
+
+
+def test_full_car_runs_on_fd_frames_at_the_dbc_rates_and_load(
+    tmp_path: Path, bus_args: list[str]
+) -> None:
+    log = tmp_path / "run.log"
+    result = run_bench(
+        ["up", "--vehicle", "full", "--duration", "5", "--quiet", "--record", str(log),
+         "--log-dir", str(tmp_path), *bus_args]
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr + result.stdout
+    for node in ("plant", "ecu", "ctrl"):
+        totals = json.loads((tmp_path / f"{node}-totals.json").read_text())
+        assert totals["steps"] > 0, (node, totals)
+        for name, counts in totals["e2e"].items():  # E2E on the FD frames, none bad
+            assert counts["ok"] > 1000, (node, name, counts)
+            assert counts["crc_errors"] == counts["wrong_sequence"] == 0, (node, name, counts)
+    frames = list(can.LogReader(str(log)))
+    by_id = {m.frame_id: m for m in DB.db.messages}
+    cyclic = [f for f in frames if f.arbitration_id in by_id]
+    assert all(f.is_fd and f.bitrate_switch for f in cyclic)  # every frame of the profile
+    for f in cyclic[:500]:
+        assert crc_ok(DB.e2e_data_id(by_id[f.arbitration_id].name), f.data)
+    # The window of the run proper: from 0.5 s after the last node's first cyclic frame (the
+    # plant builds its car last) to 0.2 s before the first node stops sending.
+    first: dict[int, float] = {}
+    last: dict[int, float] = {}
+    for f in cyclic:
+        first.setdefault(f.arbitration_id, f.timestamp)
+        last[f.arbitration_id] = f.timestamp
+    skip_s = max(first.values()) - frames[0].timestamp + 0.5
+    trim_s = frames[-1].timestamp - min(last.values()) + 0.2
+    stats = analyze(frames, DB.baudrate_bps, DB, skip_s=skip_s, trim_s=trim_s)
+    assert stats.duration_s > 3.0  # of the 5 s run
+    rates = {m.name: m for m in stats.messages}
+    for message in DB.cyclic_messages():
+        if DB.is_optional(message.name):
+            assert message.name not in rates  # on demand: not sent in this run
+            continue
+        m = rates[message.name]
+        assert m.rate_ratio == pytest.approx(1.0, rel=RATE_REL), (m.name, m.rate_hz)
+    dbc = run_bench(["dbc", "--dbc", str(DB.path)])
+    assert dbc.returncode == 0, dbc.stderr
+    nominal, worst = _load_lines(dbc.stdout)
+    # The analysis's DBC figure is bench dbc's (printed to 0.1 %: 0.05 % rounding) ...
+    assert stats.dbc_load_nominal == pytest.approx(nominal, abs=0.0006)
+    assert stats.dbc_load_worst == pytest.approx(worst, abs=0.0006)
+    # ... and the frames on the bus make that load.
+    assert stats.load_ratio_nominal == pytest.approx(1.0, rel=LOAD_REL), stats.load_nominal
+    assert stats.load_ratio_worst == pytest.approx(1.0, rel=LOAD_REL), stats.load_worst
+
+
+def test_lockstep_full_car_equals_sil_bit_for_bit(tmp_path: Path, bus_args: list[str]) -> None:
+    trace = tmp_path / "trace.csv"
+    road = "sine:amp=0.01,freq=1.3"
+    result = run_bench(
+        ["up", "--vehicle", "full", "--lockstep", "--duration", "1", "--quiet",
+         "--strategy", "skyhook_modal", "--road", road, "--seed", "3", "--trace", str(trace),
+         "--log-dir", str(tmp_path), *bus_args]
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr + result.stdout
+    got = np.genfromtxt(trace, delimiter=",", names=True)
+    sil = run_full_car_sil(
+        FullCarSilConfig(road=road, duration_s=1.0, settle_s=0.0, seed=3), "skyhook_modal"
+    )
+    assert len(got) == sil.states.shape[0] == 1000
+    for i in range(14):
+        np.testing.assert_array_equal(got[f"x{i}"], sil.states[:, i])
+    for i, corner in enumerate(("fl", "fr", "rl", "rr")):
+        np.testing.assert_array_equal(got[f"current_{corner}_a"], sil.current_a[i])
+    assert np.ptp(sil.current_a) > 0.5  # the dampers switched: the currents say something
+
+
+def test_a_classic_only_interface_is_refused_for_the_fd_profile(
+    tmp_path: Path, bus_args: list[str]
+) -> None:
+    result = run_bench(
+        ["up", "--vehicle", "full", "--duration", "1", "--quiet", "--log-dir", str(tmp_path),
+         *bus_args, "fd=False"]
+    )  # fmt: skip
+    one_line_error(result, "classic CAN only")
+    assert not list(tmp_path.glob("*.log"))  # nothing started
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--strategy", "nonsense"], "unknown strategy 'nonsense'"),
+        (["--strategy", "skyhook/groundhook"], "one strategy or four"),
+        (["--road", "csv4:path=missing.csv"], "missing.csv"),
+        (["--dbc", "dbc/suspension.dbc"], "describes the quarter car"),
+        (["--fmu", "plant.fmu"], "does not apply to --vehicle full"),
+    ],
+)
+def test_bad_full_car_input_is_one_line_and_starts_nothing(
+    tmp_path: Path, bus_args: list[str], args: list[str], needle: str
+) -> None:
+    result = run_bench(
+        ["up", "--vehicle", "full", "--duration", "1", "--quiet", "--log-dir", str(tmp_path),
+         *args, *bus_args]
+    )  # fmt: skip
+    one_line_error(result, needle)
+    assert not list(tmp_path.glob("*.log"))
