@@ -1,9 +1,13 @@
 #!/usr/bin/env bash
 # Set up a virtual SocketCAN interface for the bench: scripts/setup_vcan.sh [NAME] (default vcan0).
 #
-# Idempotent: when NAME already exists and is up it says so and exits 0; when it exists but is
-# down it is brought up; otherwise it runs `modprobe vcan`, `ip link add dev NAME type vcan` and
-# `ip link set up NAME`. Every failure is one line on stderr with its own exit code:
+# NAME gets the CAN FD MTU (72), so it carries the full car's FD frames (dbc/full_car_fd.dbc) as
+# well as classic ones. Idempotent: when NAME already exists, is up and has MTU 72 it says so and
+# exits 0; when it exists but is down it gets MTU 72 and is brought up; when it is up with a
+# classic MTU (16) it is taken down for the MTU change (a vcan refuses it while up) and brought
+# up again; otherwise it runs `modprobe vcan`, `ip link add dev NAME type vcan`,
+# `ip link set NAME mtu 72` and `ip link set up NAME`. Every failure is one line on stderr with
+# its own exit code:
 #   0  NAME is up (already, or now)
 #   2  usage: bad NAME or too many arguments
 #   3  the `ip` command is missing (Debian/Ubuntu: apt-get install iproute2)
@@ -19,6 +23,7 @@
 set -u
 
 readonly EXIT_USAGE=2 EXIT_NO_IP=3 EXIT_NOT_ROOT=4 EXIT_NO_VCAN=5 EXIT_NO_CAN=6 EXIT_IP_FAILED=7
+readonly FD_MTU=72 # CANFD_MTU: struct canfd_frame (a classic vcan has 16, struct can_frame)
 
 prog="setup_vcan"
 script_path="${BASH_SOURCE[0]}"
@@ -79,14 +84,32 @@ if link_info="$(ip -details link show dev "$name" 2>/dev/null)"; then
   if [[ "$link_info" != *"link/can"* ]]; then
     fail "$EXIT_IP_FAILED" "$name exists but is not a CAN device: $(first_line "$link_info")"
   fi
-  if [[ "$link_info" =~ \<([^>]*,)?UP(,[^>]*)?\> ]]; then
-    say "$name exists and is up, nothing to do"
-    exit 0
+  mtu=""
+  if [[ "$link_info" =~ mtu\ ([0-9]+) ]]; then
+    mtu="${BASH_REMATCH[1]}"
   fi
-  link_exists=1
+  if [[ "$link_info" =~ \<([^>]*,)?UP(,[^>]*)?\> ]]; then
+    if [ "$mtu" = "$FD_MTU" ]; then
+      say "$name exists and is up (MTU $FD_MTU, CAN FD), nothing to do"
+      exit 0
+    fi
+    link_exists=2 # up, with a classic MTU
+  else
+    link_exists=1
+  fi
 else
   link_exists=0
 fi
+
+# `ip link set NAME mtu 72` (the link must be down), then up; one line on failure.
+set_fd_mtu_and_up() {
+  if ! ip_error="$(ip link set "$name" mtu "$FD_MTU" 2>&1)"; then
+    fail "$EXIT_IP_FAILED" "ip link set $name mtu $FD_MTU failed: $(first_line "$ip_error")"
+  fi
+  if ! ip_error="$(ip link set up "$name" 2>&1)"; then
+    fail "$EXIT_IP_FAILED" "ip link set up $name failed: $(first_line "$ip_error")"
+  fi
+}
 
 # Does the kernel have CAN at all?
 proc_net_can="${SETUP_VCAN_PROC_NET_CAN:-/proc/net/can}"
@@ -107,14 +130,24 @@ if [ ! -e "$proc_net_can" ] && ! af_can_works; then
 fi
 
 if [ "$uid" != 0 ]; then
+  if [ "$link_exists" = 2 ]; then
+    fail "$EXIT_NOT_ROOT" "$name is up with MTU $mtu (classic CAN only); the CAN FD MTU" \
+      "$FD_MTU needs root: sudo $0 $name"
+  fi
   fail "$EXIT_NOT_ROOT" "creating $name needs root: sudo $0 $name"
 fi
 
-if [ "$link_exists" = 1 ]; then
-  if ! ip_error="$(ip link set up "$name" 2>&1)"; then
-    fail "$EXIT_IP_FAILED" "ip link set up $name failed: $(first_line "$ip_error")"
+if [ "$link_exists" = 2 ]; then
+  if ! ip_error="$(ip link set down "$name" 2>&1)"; then
+    fail "$EXIT_IP_FAILED" "ip link set down $name failed: $(first_line "$ip_error")"
   fi
-  say "$name existed but was down; it is up now"
+  set_fd_mtu_and_up
+  say "$name was up with MTU $mtu (classic CAN only); it is up with MTU $FD_MTU (CAN FD) now"
+  exit 0
+fi
+if [ "$link_exists" = 1 ]; then
+  set_fd_mtu_and_up
+  say "$name existed but was down; it is up now (MTU $FD_MTU, CAN FD)"
   exit 0
 fi
 
@@ -136,8 +169,6 @@ if ! ip_error="$(ip link add dev "$name" type vcan 2>&1)"; then
   fi
   fail "$EXIT_IP_FAILED" "ip link add dev $name type vcan failed: $(first_line "$ip_error")"
 fi
-if ! ip_error="$(ip link set up "$name" 2>&1)"; then
-  fail "$EXIT_IP_FAILED" "ip link set up $name failed: $(first_line "$ip_error")"
-fi
-say "$name created and up"
+set_fd_mtu_and_up
+say "$name created and up (MTU $FD_MTU, CAN FD)"
 exit 0

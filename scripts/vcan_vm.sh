@@ -6,9 +6,10 @@
 # and a busybox initramfs. The host's root filesystem is shared read-write over 9p and the
 # command runs chrooted into it, in the same working directory, so this checkout, its .venv and
 # the host's Python are used unchanged. The guest has no network at all (-nic none); inside it,
-# vcan0 is up. The script returns CMD's exit status (the guest writes it to a file on the
-# shared root, the host reads it). CMD's stdout and stderr come out on this script's stdout
-# and stderr; boot and command times are printed on stderr.
+# vcan0 is up with the CAN FD MTU (72), so FD frames pass too. The script returns CMD's exit
+# status (the guest writes it to a file on the shared root, the host reads it). CMD's stdout
+# and stderr come out on this script's stdout and stderr; boot and command times are printed
+# on stderr.
 #
 # Options:
 #   --timeout S   kill the VM after S seconds (default $BENCH_VCAN_VM_TIMEOUT or 900)
@@ -273,6 +274,7 @@ for m in $(cat /modules.order); do
 done
 ip link set lo up
 ip link add dev vcan0 type vcan || die "ip link add dev vcan0 type vcan failed"
+ip link set vcan0 mtu 72 || die "ip link set vcan0 mtu 72 (CAN FD) failed"
 ip link set up vcan0 || die "ip link set up vcan0 failed"
 mkdir -p /host
 mount -t 9p -o trans=virtio,version=9p2000.L,msize=512000$vcanvm_cache hostroot /host ||

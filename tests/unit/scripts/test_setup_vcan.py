@@ -30,7 +30,9 @@ def _af_can_works() -> bool:
 
 HOST_HAS_CAN = _af_can_works() or Path("/proc/net/can").exists()
 
-# A fake `ip` keeping its links as files in $FAKE_STATE: the file holds the link's flags.
+# A fake `ip` keeping its links as files in $FAKE_STATE: link-NAME holds the link's flags,
+# mtu-NAME its MTU (72 when absent; a new vcan gets the kernel's 16; like a vcan, the MTU cannot
+# change while the link is up).
 FAKE_IP = r"""#!/bin/sh
 state="$FAKE_STATE"
 echo "ip $*" >> "$state/calls"
@@ -38,7 +40,9 @@ case "$*" in
   "-details link show dev "*)
     name="$5"
     if [ -f "$state/link-$name" ]; then
-      echo "7: $name: <$(cat "$state/link-$name")> mtu 72 qdisc noqueue state UNKNOWN mode DEFAULT"
+      mtu=72
+      [ -f "$state/mtu-$name" ] && mtu="$(cat "$state/mtu-$name")"
+      echo "7: $name: <$(cat "$state/link-$name")> mtu $mtu qdisc noqueue state UNKNOWN"
       if [ -f "$state/not-can" ]; then
         echo "    link/ether 02:00:00:00:00:01 brd ff:ff:ff:ff:ff:ff"
       else
@@ -54,9 +58,17 @@ case "$*" in
       echo "Error: Unknown device type." >&2
       exit 2
     fi
-    echo "NOARP" > "$state/link-$4" ;;
+    echo "NOARP" > "$state/link-$4"
+    echo 16 > "$state/mtu-$4" ;;
   "link set up "*)
     echo "NOARP,UP,LOWER_UP" > "$state/link-$4" ;;
+  "link set down "*)
+    echo "NOARP" > "$state/link-$4" ;;
+  "link set "*" mtu "*)
+    case "$(cat "$state/link-$3")" in
+      *UP*) echo "RTNETLINK answers: Device or resource busy" >&2; exit 2 ;;
+    esac
+    echo "$5" > "$state/mtu-$3" ;;
   *)
     echo "fake ip: unexpected arguments: $*" >&2
     exit 9 ;;
@@ -146,11 +158,15 @@ def test_real_run_on_a_kernel_without_can_points_to_the_vm() -> None:
 def test_creates_the_link_and_is_idempotent(fake: Path) -> None:
     result = _run(state=fake)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.strip() == "setup_vcan: vcan0 created and up"
+    assert result.stdout.strip() == "setup_vcan: vcan0 created and up (MTU 72, CAN FD)"
     calls = _calls(fake)
     assert "modprobe vcan" in calls
-    assert "ip link add dev vcan0 type vcan" in calls
-    assert calls[-1] == "ip link set up vcan0"
+    assert calls[-3:] == [
+        "ip link add dev vcan0 type vcan",
+        "ip link set vcan0 mtu 72",  # the CAN FD MTU, before the link is up
+        "ip link set up vcan0",
+    ]
+    assert (fake / "mtu-vcan0").read_text().strip() == "72"
 
     (fake / "calls").write_text("")
     again = _run(state=fake)
@@ -179,8 +195,32 @@ def test_a_down_link_is_brought_up(fake: Path) -> None:
     assert result.returncode == 0, result.stderr
     assert "was down" in result.stdout
     calls = _calls(fake)
-    assert "ip link set up vcan0" in calls
+    assert calls[-2:] == ["ip link set vcan0 mtu 72", "ip link set up vcan0"]
     assert not any(c.startswith("ip link add") for c in calls)
+
+
+def test_an_up_link_with_the_classic_mtu_gets_the_fd_mtu(fake: Path) -> None:
+    (fake / "link-vcan0").write_text("NOARP,UP,LOWER_UP")
+    (fake / "mtu-vcan0").write_text("16")
+    result = _run(state=fake)
+    assert result.returncode == 0, result.stderr
+    assert "was up with MTU 16 (classic CAN only)" in result.stdout
+    assert _calls(fake)[1:] == [
+        "ip link set down vcan0",
+        "ip link set vcan0 mtu 72",
+        "ip link set up vcan0",
+    ]
+    assert (fake / "mtu-vcan0").read_text().strip() == "72"
+
+
+def test_the_classic_mtu_without_root_suggests_sudo(fake: Path) -> None:
+    (fake / "link-vcan0").write_text("NOARP,UP,LOWER_UP")
+    (fake / "mtu-vcan0").write_text("16")
+    result = _run(state=fake, uid=1000)
+    assert result.returncode == EXIT_NOT_ROOT
+    line = _one_error_line(result)
+    assert "MTU 16" in line and "sudo" in line
+    assert _calls(fake) == ["ip -details link show dev vcan0"]
 
 
 def test_not_root_suggests_sudo(fake: Path) -> None:
