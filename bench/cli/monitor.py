@@ -63,7 +63,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from bench.contract.dbc import load_database
     from bench.rig.monitor import FrameFormatter, monitor, resolve_messages, resolve_nodes
-    from bench.runtime.bus import bus_config_from_args, open_bus
+    from bench.runtime.bus import bus_config_from_args, for_fd, open_bus, require_fd
 
     db = load_database(args.dbc)
     formatter = FrameFormatter(
@@ -73,8 +73,14 @@ def run(args: argparse.Namespace) -> int:
         absolute=args.absolute,
         raw=args.raw,
     )
-    config = bus_config_from_args(args)
+    config = for_fd(bus_config_from_args(args), db.is_fd)
     bus = open_bus(config)
+    try:
+        if db.is_fd:
+            require_fd(bus, config, db.path.name)
+    except BaseException:
+        bus.shutdown()
+        raise
     print(f"monitor: {config.describe()}, DBC {db.path}", file=sys.stderr, flush=True)
     try:
         reason = monitor(

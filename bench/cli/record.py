@@ -53,11 +53,13 @@ def run(args: argparse.Namespace) -> int:
         check_output_path,
         record,
     )
-    from bench.runtime.bus import bus_config_from_args, open_bus
+    from bench.runtime.bus import bus_config_from_args, for_fd, open_bus
 
     path: Path = args.output
     fmt = check_output_path(path)
-    config = bus_config_from_args(args)
+    # A SocketCAN socket opened for FD frames takes classic ones too: record them all (the
+    # full car's FD profile included).
+    config = for_fd(bus_config_from_args(args), True)
     existed = path.exists()
     sink = RecordSink(path)
 
