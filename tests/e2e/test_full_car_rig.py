@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from bench.analysis.busload import analyze
-from bench.contract.dbc import load_database
+from bench.contract.dbc import FULL_CAR_DBC_PATHS, load_database
 from bench.contract.e2e import crc_ok
 from bench.sim.full_car_config import FullCarSilConfig
 from bench.sim.full_car_loop import run_full_car_sil
@@ -142,3 +142,36 @@ def test_bad_full_car_input_is_one_line_and_starts_nothing(
     )  # fmt: skip
     one_line_error(result, needle)
     assert not list(tmp_path.glob("*.log"))
+
+
+def test_the_classic_profile_runs_on_classic_frames(tmp_path: Path, bus_args: list[str]) -> None:
+    """The same nodes with dbc/full_car_classic.dbc: five sensor frames and two state frames a
+    sample, each E2E-checked, put back together by counter and echo."""
+    classic = load_database(FULL_CAR_DBC_PATHS["classic"])
+    log = tmp_path / "run.log"
+    result = run_bench(
+        ["up", "--vehicle", "full", "--dbc", str(classic.path), "--duration", "3", "--quiet",
+         "--record", str(log), "--log-dir", str(tmp_path), *bus_args]
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr + result.stdout
+    expected = {
+        "plant": {"DAMPER_STATE_F", "DAMPER_STATE_R"},
+        "ctrl": {"SENS_BODY", "SENS_FL", "SENS_FR", "SENS_RL", "SENS_RR"},
+        "ecu": {"DAMPER_CMD4"},
+    }
+    for node, names in expected.items():
+        totals = json.loads((tmp_path / f"{node}-totals.json").read_text())
+        assert set(totals["e2e"]) == names, (node, totals["e2e"])
+        for name, counts in totals["e2e"].items():
+            # 3 s of the 4 ms loop is 750 samples; measured 692-695 on a loaded machine
+            assert counts["ok"] > 300, (node, name, counts)
+            assert counts["crc_errors"] == counts["wrong_sequence"] == 0, (node, name, counts)
+    # Put back together: the controller steps only on a whole sample (five frames), the plant
+    # measures a turnaround only for a whole state (two frames) that it applied.
+    ctrl = json.loads((tmp_path / "ctrl-totals.json").read_text())
+    plant = json.loads((tmp_path / "plant-totals.json").read_text())
+    assert ctrl["steps"] > 300, ctrl["steps"]
+    assert plant["turnaround_p50_ms"] > 0.0, plant
+    ids = {m.frame_id for m in classic.db.messages}
+    frames = [f for f in can.LogReader(str(log)) if f.arbitration_id in ids]
+    assert frames and not any(f.is_fd for f in frames)
