@@ -91,18 +91,24 @@ def test_full_car_runs_on_fd_frames_at_the_dbc_rates_and_load(
     assert stats.load_ratio_worst == pytest.approx(1.0, rel=LOAD_REL), stats.load_worst
 
 
-def test_lockstep_full_car_equals_sil_bit_for_bit(tmp_path: Path, bus_args: list[str]) -> None:
+@pytest.mark.parametrize(
+    ("profile", "strategy", "seed"), [("fd", "skyhook_modal", 3), ("classic", "minimax", 2)]
+)
+def test_lockstep_full_car_equals_sil_bit_for_bit(
+    tmp_path: Path, bus_args: list[str], profile: str, strategy: str, seed: int
+) -> None:
+    db = load_database(FULL_CAR_DBC_PATHS[profile])
     trace = tmp_path / "trace.csv"
     road = "sine:amp=0.01,freq=1.3"
     result = run_bench(
-        ["up", "--vehicle", "full", "--lockstep", "--duration", "1", "--quiet",
-         "--strategy", "skyhook_modal", "--road", road, "--seed", "3", "--trace", str(trace),
-         "--log-dir", str(tmp_path), *bus_args]
+        ["up", "--vehicle", "full", "--dbc", str(db.path), "--lockstep", "--duration", "1",
+         "--quiet", "--strategy", strategy, "--road", road, "--seed", str(seed),
+         "--trace", str(trace), "--log-dir", str(tmp_path), *bus_args]
     )  # fmt: skip
     assert result.returncode == 0, result.stderr + result.stdout
     got = np.genfromtxt(trace, delimiter=",", names=True)
     sil = run_full_car_sil(
-        FullCarSilConfig(road=road, duration_s=1.0, settle_s=0.0, seed=3), "skyhook_modal"
+        FullCarSilConfig(road=road, duration_s=1.0, settle_s=0.0, seed=seed), strategy, db
     )
     assert len(got) == sil.states.shape[0] == 1000
     for i in range(14):
