@@ -90,7 +90,7 @@ def test_rx_errors_are_cleared(run: tuple[Recording, float, dict], node: str) ->
     assert all(int(f.values["RxErrors"]) == 0 for f in after), [f.values for f in after]
 
 
-def test_plant_overruns_and_turnaround_are_cleared(run: tuple[Recording, float, dict]) -> None:
+def test_plant_overruns_are_cleared(run: tuple[Recording, float, dict]) -> None:
     rec, sent_at, acks = run
     t_ack = acks["PLANT"]
     before = rec.status("PLANT", Page.STATE, sent_at - 1.5, sent_at)
@@ -103,14 +103,6 @@ def test_plant_overruns_and_turnaround_are_cleared(run: tuple[Recording, float, 
     # acknowledgement, 6 runs on the loaded host: 2560 -> 101, 10152 -> 82, 6167 -> 462,
     # 2944 -> 117, 4825 -> 194, 10715 -> 189; reset_stats made a no-op: 3184 -> more, fails).
     assert int(after[0].values["Overruns"]) < overruns_before, (overruns_before, after[0].values)
-    pages = [f for f in rec.of("PLANT_STATUS") if int(f.values["Page"]) == 3]
-    max_before = [f.values["TurnaroundMax"] for f in pages if sent_at - 1.5 <= f.t < sent_at]
-    max_after = [f.values["TurnaroundMax"] for f in pages if t_ack + 0.01 <= f.t < t_ack + 3.5]
-    assert max_before and max_after
-    assert max_before[-1] >= 200.0, max_before  # ms: the sample answered while it was stopped
-    # The max since the reset: likewise it can only fall by a reset. Its lowest value in the
-    # 3.5 s after it, not its first: the plant's first page 3 after the reset read 409.5 ms
-    # (saturated) in one of 6 runs, a stall of the loaded host (plant overruns in the
-    # thousands) right after the reset; measured lowest values 6.8-32.3 ms after 303-336 ms
-    # in 3 further runs.
-    assert min(max_after) < max_before[-1], (max_before[-1], max_after)
+    # (TurnaroundMax is not judged here: whether the 0.3 s pause shows in it depends on a
+    # sample being in flight at the SIGSTOP. On the loaded host it read 303-336 ms before the
+    # reset; on a quiet one 12 ms, as after it: nothing to tell a reset by.)
