@@ -42,8 +42,9 @@ def test_bench_up_closed_loop_heartbeats_and_summary(rest_run: Run) -> None:
     assert "bench up summary: duration" in summary, summary
     assert "bus socketcan vcan0" in summary, summary
     # Given no bus, bench up and bench record found vcan0 by themselves (the embedded default).
-    assert "bus socketcan vcan0 (default: vcan0)" in summary, summary
-    assert "socketcan vcan0 (default: vcan0)" in rest_run.record_log, rest_run.record_log
+    # (fd=True: vcan0 has the CAN FD MTU, scripts/setup_vcan.sh sets it.)
+    assert re.search(r"bus socketcan vcan0 (fd=True )?\(default: vcan0\)", summary), summary
+    assert re.search(r"record: socketcan vcan0 (fd=True )?\(default: vcan0\)", rest_run.record_log)
     for node in ("PLANT", "ECU", "CTRL"):
         assert re.search(rf"{node}\s+exit 0\s+steps [1-9]\d*, ", summary), summary
     frames = by_id(rest_run.frames())

@@ -24,6 +24,7 @@ def test_external_controller_closes_the_loop(external_controller_run: Run) -> No
     frames = run.frames()
     cmd_id = DB.message("DAMPER_CMD").frame_id
     state_id = DB.message("DAMPER_STATE").frame_id
+    sensor_id = DB.message("SENS_ACCEL").frame_id
     commands = [f for f in frames if f.arbitration_id == cmd_id]
     assert len(commands) > 500, "the external controller sent too few commands"
     # Start-up: until 1 s after the first command the ECU may still be in its fail-safe.
@@ -39,9 +40,14 @@ def test_external_controller_closes_the_loop(external_controller_run: Run) -> No
     # such a stall shows as a few FAILSAFE states. The loop must be closed all but briefly.
     failsafe_share = states.count(FAILSAFE) / len(states)
     assert failsafe_share < 0.05, f"{states.count(FAILSAFE)} FAILSAFE states after start-up"
+    # The commands that answered the plant's samples: those up to its last sensor frame (after
+    # it the controller, still running, sends its safe command with the last echo on its own
+    # deadline until the test stops it).
+    last_sample = max(f.timestamp for f in frames if f.arbitration_id == sensor_id)
+    answering = [f for f in commands if f.timestamp <= last_sample]
     echoes = {
         int(DB.db.decode_message(cmd_id, f.data, decode_choices=False)["EchoSensorCounter"])
-        for f in commands[-300:]
+        for f in answering[-300:]
     }
     assert len(echoes) == 16
 
