@@ -69,9 +69,12 @@ def test_two_benches_on_two_channels_never_see_each_others_frames(tmp_path: Path
 
         _isolate_multicast_group(listen)
         seen, strategies = set(), set()
-        end = time.monotonic() + 3.0
+        # Until all four heartbeats and a strategy page were heard, at most 30 s: the "nodes
+        # PLANT" line comes when the nodes are spawned, and in a clean-clone CI run B's plant
+        # and bench up's own heartbeat were not yet there in a fixed 3 s window.
+        end = time.monotonic() + 30.0
         try:
-            while time.monotonic() < end:
+            while time.monotonic() < end and (seen != STATUS_IDS or not strategies):
                 msg = listen.recv(0.2)
                 if msg is None or msg.arbitration_id not in STATUS_IDS:
                     continue
