@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import shutil
 from collections.abc import Mapping
+from enum import IntEnum
 from typing import TYPE_CHECKING, TextIO
 
 from bench.contract.protocol import NODES, Flag
@@ -38,11 +39,12 @@ NODE_HEADER = (
 )
 
 
-def _enum_name(enum: type, value: float, default: str = "-") -> str:
+def enum_name(enum: type[IntEnum], value: float, unknown: str) -> str:
+    """The enum member's name of a decoded signal value, else `unknown` (or the number)."""
     try:
-        return str(enum(int(value)).name)
+        return enum(int(value)).name
     except ValueError:
-        return default
+        return unknown or str(int(value))
 
 
 def e2e_text(flags: int) -> str:
@@ -67,7 +69,7 @@ def node_row(name: str, process: str, nv: NodeView, now_s: float) -> str:
     rate = f"{nv.rate_hz:.1f} Hz" if nv.rate_hz > 0 else "-"
     late = f"{nv.text('LatenessMax')}/{nv.text('LatenessP99')}"
     turn = f"{nv.value('TurnaroundP50'):.1f}/{nv.value('TurnaroundP99'):.1f}"
-    state = _enum_name(NodeState, nv.value("NodeState"), "?")
+    state = enum_name(NodeState, nv.value("NodeState"), "?")
     return (
         f"{name:<5} {process:<8} {state:<9} {rate:>9} {nv.text('Overruns'):>8} "
         f"{late:>15} {turn:>15} {nv.text('RxErrors'):>6}  {e2e_text(int(nv.value('Flags')))}"
@@ -77,7 +79,7 @@ def node_row(name: str, process: str, nv: NodeView, now_s: float) -> str:
 def signals_row(view: BusView) -> str:
     from bench.contract.signals import DamperState
 
-    state = _enum_name(DamperState, view.damper_state) if view.damper_state >= 0 else "-"
+    state = enum_name(DamperState, view.damper_state, "-") if view.damper_state >= 0 else "-"
     return (
         f"signals  a_B {view.body_accel.last:7.3f} m/s2  F_z {view.wheel_load.last:7.1f} N  "
         f"travel {view.spring_travel.last * 1e3:6.2f} mm  I {view.current.last:5.3f} A  {state}"
@@ -105,7 +107,7 @@ def compact_line(view: BusView, elapsed_s: float) -> str:
         if nv.last_seen_s is None:
             parts.append(f"{name} -")
             continue
-        state = _enum_name(NodeState, nv.value("NodeState"), "?")
+        state = enum_name(NodeState, nv.value("NodeState"), "?")
         rate = f"{nv.rate_hz:.0f}Hz" if nv.rate_hz > 0 else "-"
         parts.append(f"{name} {state} {rate} {nv.text('Overruns')}ovr")
     line = " ".join(parts)

@@ -21,12 +21,11 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
-from enum import IntEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
 from bench.contract.protocol import NODES
-from bench.rig.live_view import PIPED_EVERY_S, TTY_EVERY_S, TerminalView
+from bench.rig.live_view import PIPED_EVERY_S, TTY_EVERY_S, TerminalView, enum_name
 from bench.rig.supervisor import RestartPolicy
 from bench.runtime.stop_signal import stop_on_signals
 
@@ -109,14 +108,6 @@ def wrapped(row: str) -> str:
                       break_on_hyphens=False)
         for line in lines
     )  # fmt: skip
-
-
-def _name(enum: type[IntEnum], value: float, unknown: str) -> str:
-    """The enum member's name of a decoded signal value, else `unknown` (or the number)."""
-    try:
-        return enum(int(value)).name
-    except ValueError:
-        return unknown or str(int(value))
 
 
 def run_rig(
@@ -542,7 +533,7 @@ class _Session:
             return "no heartbeat"
         if proc.poll() not in (0, None):
             return "no exit report (it died); its heartbeats stopped"
-        last = _name(NodeState, nv.value("NodeState"), "")
+        last = enum_name(NodeState, nv.value("NodeState"), "")
         return (
             f"from its last heartbeat: steps {int(nv.value('StepCount'))}, overruns "
             f"{nv.text('Overruns')}, rx errors {nv.text('RxErrors')}\n"
