@@ -51,6 +51,39 @@ def _wait_up(out: Path, timeout_s: float = 60.0) -> None:
     raise AssertionError(out.read_text())
 
 
+def _listen_until_whole(
+    groups: dict[str, str], port: int, timeout_s: float
+) -> dict[str, tuple[set[int], set[int]]]:
+    """Status frame ids and strategies heard on each group, until every group has all four
+    heartbeats and a strategy page, or timeout_s."""
+    from bench.runtime.bus import _isolate_multicast_group
+
+    buses = {name: can.Bus(interface="udp_multicast", channel=group, port=port, hop_limit=0)
+             for name, group in groups.items()}  # fmt: skip
+    heard: dict[str, tuple[set[int], set[int]]] = {name: (set(), set()) for name in groups}
+    ctrl_status = DB.message("CTRL_STATUS").frame_id
+    try:
+        for bus in buses.values():
+            _isolate_multicast_group(bus)
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end and not all(
+            ids == STATUS_IDS and strategies for ids, strategies in heard.values()
+        ):
+            for name, bus in buses.items():
+                msg = bus.recv(0.05)
+                if msg is None or msg.arbitration_id not in STATUS_IDS:
+                    continue
+                ids, strategies = heard[name]
+                ids.add(msg.arbitration_id)
+                values = DB.db.decode_message(msg.arbitration_id, msg.data, decode_choices=False)
+                if msg.arbitration_id == ctrl_status and values["Page"] == 2:
+                    strategies.add(int(values["Strategy"]))
+    finally:
+        for bus in buses.values():
+            bus.shutdown()
+    return heard
+
+
 def test_two_benches_on_two_channels_never_see_each_others_frames(tmp_path: Path) -> None:
     port = random.Random().randrange(40000, 60000)
     a = _start(["bench", "up", "--duration", "25", "--quiet", "--log-dir", str(tmp_path / "a"),
@@ -61,31 +94,17 @@ def test_two_benches_on_two_channels_never_see_each_others_frames(tmp_path: Path
     try:
         _wait_up(tmp_path / "a.out")
         _wait_up(tmp_path / "b.out")
-        listen = can.Bus(interface="udp_multicast", channel="239.192.77.2", port=port,
-                         hop_limit=0)  # fmt: skip
-        # The listener on B's channel hears B's four heartbeats, and every status frame it
-        # hears is B's (its controller runs minimax, A's skyhook).
-        from bench.runtime.bus import _isolate_multicast_group
-
-        _isolate_multicast_group(listen)
-        seen, strategies = set(), set()
-        # Until all four heartbeats and a strategy page were heard, at most 30 s: the "nodes
-        # PLANT" line comes when the nodes are spawned, and in a clean-clone CI run B's plant
-        # and bench up's own heartbeat were not yet there in a fixed 3 s window.
-        end = time.monotonic() + 30.0
-        try:
-            while time.monotonic() < end and (seen != STATUS_IDS or not strategies):
-                msg = listen.recv(0.2)
-                if msg is None or msg.arbitration_id not in STATUS_IDS:
-                    continue
-                seen.add(msg.arbitration_id)
-                values = DB.db.decode_message(msg.arbitration_id, msg.data, decode_choices=False)
-                if msg.arbitration_id == DB.message("CTRL_STATUS").frame_id and values["Page"] == 2:
-                    strategies.add(int(values["Strategy"]))
-        finally:
-            listen.shutdown()
-        assert seen == STATUS_IDS
-        assert strategies == {DB.strategy_ids["minimax"]}
+        # A listener on each channel hears that bench's four heartbeats, and every strategy page
+        # it hears is that bench's (A's controller runs skyhook, B's minimax). It listens until
+        # both benches were heard whole, at most 30 s: the "nodes PLANT" line comes when the
+        # nodes are spawned, and in clean-clone CI runs a fixed window heard B's plant too late,
+        # or stopped A before its own monitor had heard a strategy page.
+        heard = _listen_until_whole({"a": "239.192.77.1", "b": "239.192.77.2"}, port, 30.0)
+        for name in ("a", "b"):
+            assert heard[name][0] == STATUS_IDS, (name, heard)
+        assert heard["a"][1] == {DB.strategy_ids["skyhook"]}
+        assert heard["b"][1] == {DB.strategy_ids["minimax"]}
+        time.sleep(1.0)  # each bench's own monitor hears the strategy page of the same second
     finally:
         for proc in (a, b):
             proc.send_signal(2)
