@@ -45,6 +45,9 @@ HEARTBEAT_S = 0.1
 """Period of bench up's own BENCH_STATUS heartbeat."""
 AFTER_DEATH_S = 0.5
 """After a node died, the bus is still read this long, so the others' reaction is on record."""
+PUMP_BUDGET_S = 0.05
+"""Longest time one pass of bench up's loop takes frames off the bus before it looks at the
+clock again (duration, heartbeat, fault schedule); the frames left wait in the socket."""
 
 
 @dataclass(frozen=True)
@@ -242,6 +245,9 @@ class _Session:
         self.node_died = False
         """The run ended because a node died (and was not restarted)."""
         self.t0 = time.monotonic()
+        self.pump_cut_short = 0
+        """Times the bus had more frames waiting than PUMP_BUDGET_S could take (the rest
+        waited for the next pump)."""
 
     def say(self, text: str) -> None:
         self.terminal.clear()  # a message goes above the live block, which is drawn again
@@ -348,23 +354,35 @@ class _Session:
         self.say(f"logs in {log_dir}/")
 
     def _pump(self, timeout_s: float, with_campaign: bool = True) -> None:
-        """Take every waiting frame (waiting up to timeout_s for the first) into the view and
-        the recording; with the campaign, its acknowledgements and requests too."""
+        """Take the waiting frames (waiting up to timeout_s for the first) into the view and
+        the recording; with the campaign, its acknowledgements and requests too. At most
+        PUMP_BUDGET_S of them: the rest wait for the next call, so a bus faster than bench up
+        can decode (hostile traffic and a flood on a loaded machine) delays the view but never
+        stops the loop (the duration, the heartbeat, the fault schedule, restarts). Without
+        the bound a 90 s soak ran on for minutes."""
         campaign = self.campaign if with_campaign else None
         recv = campaign.recv if campaign is not None else self._receiver.recv
         msg = recv(timeout_s)
+        budget_end = time.monotonic() + PUMP_BUDGET_S
         while msg is not None:
-            self.view.feed(msg)
-            own = campaign is not None and msg.arbitration_id == campaign.fault_id
-            if own and campaign is not None and campaign.heard_own(msg):
-                msg = recv(0.0)
-                continue  # already on record, and not a request from someone else
-            self.record(msg)
-            if own and campaign is not None:
-                campaign.on_request(msg)
+            if time.monotonic() > budget_end:
+                self.pump_cut_short += 1
+                self._feed_one(msg, campaign)
+                break
+            self._feed_one(msg, campaign)
             msg = recv(0.0)
         if self.recorder is not None:
             self.recorder.maybe_flush()
+
+    def _feed_one(self, msg: can.Message, campaign: FaultCampaign | None) -> None:
+        """One frame into the view and the recording (and the campaign's requests)."""
+        self.view.feed(msg)
+        own = campaign is not None and msg.arbitration_id == campaign.fault_id
+        if own and campaign is not None and campaign.heard_own(msg):
+            return  # already on record, and not a request from someone else
+        self.record(msg)
+        if own and campaign is not None:
+            campaign.on_request(msg)
 
     def _wait_for_heartbeats(self) -> None:
         from bench.contract.errors import NodeError
@@ -579,6 +597,11 @@ class _Session:
             f"  frames {view.frames}, undecodable {undecodable};\n"
             f"figures from E2E- and plausibility-checked frames: {view.screen.summary()}"
         )
+        if self.pump_cut_short:
+            lines.append(
+                f"  the bus outran bench up {self.pump_cut_short} times (frames waited in the "
+                "socket, which drops what overflows: these figures may miss frames)"
+            )
         injected = self.campaign.injected if self.campaign is not None else []
         if injected:
             shown = injected if len(injected) <= 8 else [*injected[:8], "..."]
