@@ -30,17 +30,28 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--startup-timeout", type=float, default=60.0, help="live: bench up start wait, s (60)"
     )
+    p.add_argument(
+        "--node-arg",
+        action="append",
+        default=[],
+        metavar="ARG",
+        help="live: extra argument for every node process, as with bench up, e.g. "
+        "--node-arg=--rt-priority=10 on a loaded machine",
+    )
     add_bus_arguments(p)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from bench.analysis.report import format_segments
+    from bench.contract.errors import ConfigError
     from bench.runtime.bus import bus_config_from_args
     from bench.scenario.format import load_scenario
     from bench.scenario.judge import format_verdicts
     from bench.scenario.runner import default_out_dir, mode_name, run_scenario, scenario_warnings
 
+    if args.node_arg and not args.live:
+        raise ConfigError("--node-arg is for the live bench: add --live")
     scenario = load_scenario(args.scenario)
     for warning in scenario_warnings(scenario):
         print(f"bench run: warning: {warning}", file=sys.stderr)
@@ -50,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
     result = run_scenario(
         scenario, out, live=bus_config_from_args(args) if args.live else None,
         startup_timeout_s=args.startup_timeout, plots=not args.no_plots, log=sys.stderr,
+        node_args=tuple(args.node_arg),
     )  # fmt: skip
     print(f"metrics from {result.run.source}")
     print(format_segments(result.report.segments))

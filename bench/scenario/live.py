@@ -74,12 +74,14 @@ def run_scenario_live(
     *,
     startup_timeout_s: float = 60.0,
     log: Any = None,
+    node_args: tuple[str, ...] = (),
 ) -> Path:
     """Run the scenario on the live bench: `bench up --record --publish-truth` as a process on
     the bus of `config`; the schedule, parameter changes and faults (BENCH_FAULT, and a
     ``clear:MESSAGE`` when a fault's duration ends) sent through bench.rig.client at their
     plant times (from the first SENS_ACCEL frame on), each waiting for its acknowledgement.
-    Stops the rig once the plant has run duration_s. Returns the recording's path."""
+    Stops the rig once the plant has run duration_s. `node_args` go to every node process
+    (bench up --node-arg, e.g. --rt-priority=10). Returns the recording's path."""
     import signal as os_signal
     import subprocess
     import sys
@@ -109,7 +111,8 @@ def run_scenario_live(
         "--record", str(recording), "--log-dir", str(out_dir / "logs"),
         "--strategy", scenario.strategy, "--road", scenario.road,
         "--sensors", scenario.sensors, "--seed", str(scenario.seed),
-        "--startup-timeout", f"{startup_timeout_s:g}", *config.to_argv(),
+        "--startup-timeout", f"{startup_timeout_s:g}",
+        *(f"--node-arg={arg}" for arg in node_args), *config.to_argv(),
     ]  # fmt: skip
     bus = open_bus(config)
     client = BenchClient(bus, db)

@@ -76,13 +76,16 @@ def run_scenario(
     startup_timeout_s: float = 60.0,
     plots: bool = True,
     log: Any = None,
+    node_args: tuple[str, ...] = (),
 ) -> ScenarioRun:
     """Run the scenario (in SIL, or on the live rig over the bus of `live`), write its report
-    with the verdicts into out_dir and return them. `log` takes the live run's progress."""
+    with the verdicts into out_dir and return them. `log` takes the live run's progress;
+    `node_args` go to every node process of the live rig (bench up --node-arg)."""
     if live is not None:
         recording = run_scenario_live(
-            scenario, out_dir, live, startup_timeout_s=startup_timeout_s, log=log
-        )
+            scenario, out_dir, live, startup_timeout_s=startup_timeout_s, log=log,
+            node_args=node_args,
+        )  # fmt: skip
         runs, _ = load_runs(recording)
         run = truncate(runs[0], scenario.duration_s)
     else:

@@ -6,7 +6,6 @@ round-trips the running parameters and the change is in the recording."""
 from __future__ import annotations
 
 import json
-import os
 import signal
 from pathlib import Path
 
@@ -36,21 +35,17 @@ applied, 6.0-6.5 % off in all three, fails. The hybrid strategy comes within 3.9
 CTRL_STATUS is what catches it."""
 
 
-def fifo_where_permitted() -> None:
-    """In the child before exec: SCHED_FIFO 10 (inherited by the nodes) when root."""
-    if os.geteuid() == 0:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
-
-
 def test_live_scenario_report_agrees_with_sil(tmp_path: Path, bus_args: list[str]) -> None:
     path = ROOT / "scenarios" / "live_short.toml"
     out = tmp_path / "live"
-    # The live run with every bench process at SCHED_FIFO 10 where permitted (root, as in CI),
-    # as the README recommends on a loaded machine: a clean-clone CI run without it had a stall
-    # (ECU fail-safe 1.3 % of the MiniMax segment) and MiniMax 5.2 % off; the bounds below
-    # were measured without fail-safe.
-    result = run_bench(["run", str(path), "--live", "--out", str(out), *bus_args], timeout_s=180,
-                       preexec_fn=fifo_where_permitted)  # fmt: skip
+    # The nodes at SCHED_FIFO 10 (where permitted: root, as in CI), as the README recommends on
+    # a loaded machine; bench run and bench up stay in the normal class. A clean-clone CI run
+    # without it had a stall (ECU fail-safe 1.3 % of the MiniMax segment) and MiniMax 5.2 % off,
+    # and with every process at SCHED_FIFO 10 (bench run's listener and bench up's recorder too,
+    # which at one priority are never preempted) runs here failed more often (up to 6.5 %
+    # fail-safe); the bounds below were measured without fail-safe.
+    result = run_bench(["run", str(path), "--live", "--out", str(out),
+                        "--node-arg=--rt-priority=10", *bus_args], timeout_s=180)  # fmt: skip
     assert result.returncode == 0, result.stdout + result.stderr
     assert "metrics from plant truth (PLANT_TRUTH frames)" in result.stdout
     assert "bench run: all 3 criteria passed" in result.stdout
