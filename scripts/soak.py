@@ -174,6 +174,15 @@ class Watcher(threading.Thread):
             bus.shutdown()
 
 
+def _state_name(value: int) -> str:
+    """A NodeState by name; a value outside the enum by number (a hostile frame with a status
+    id passes the CRC-8 and the counter check about once in 4096: a residual the judge must
+    survive, as every receiver does)."""
+    from bench.contract.signals import NodeState
+
+    return NodeState(value).name if value in NodeState._value2member_map_ else str(value)
+
+
 def _reading(pages: list[tuple[float, dict[str, float]]], name: str, frame_id: int | None,
              at: float, after: bool) -> tuple[float, float] | None:  # fmt: skip
     """(time, value) of the counter in the first page after (or last page before) ``at``."""
@@ -292,7 +301,7 @@ def judge_faults(seen: Observation, db: object, end_s: float) -> list[dict[str, 
             recovered_at = max(recovered_at or clean[0], clean[0])
             if clean[0] - t_end > RECOVERY_S:
                 seen_pages = sorted({
-                    (NodeState(int(v["NodeState"])).name, int(v["Flags"]))
+                    (_state_name(int(v["NodeState"])), int(v["Flags"]))
                     for t, v in seen.status.get(node_name, []) if t_end < t < clean[0]
                 })  # fmt: skip
                 late.append(f"{node_name} until {clean[0] - t_end:.1f} s: {seen_pages}")
