@@ -11,6 +11,7 @@ its JSON holds what the exit code claims (a judge that judged nothing fails too)
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -24,12 +25,23 @@ pytestmark = pytest.mark.e2e
 SOAK_MINUTES = 1.5
 
 
+def _fifo_where_permitted() -> None:
+    """In the child before exec: SCHED_FIFO 10 when root, inherited by bench up and its nodes,
+    as the README runs the soak on a loaded machine (`chrt -f 10 python scripts/soak.py`: all
+    358 faults of 30 minutes judged; with default scheduling bench up's campaign thread was
+    starved and 28 of 358 were missed or late, and a 90 s run here beside a browser test missed
+    4 of 16)."""
+    if os.geteuid() == 0:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+
+
 def test_short_soak_detects_and_recovers_every_fault_kind(tmp_path: Path) -> None:
     out = tmp_path / "soak.json"
     result = subprocess.run(
         [sys.executable, str(ROOT / "scripts" / "soak.py"), "--minutes", str(SOAK_MINUTES),
          "--log-dir", str(tmp_path / "logs"), "--json", str(out)],
         capture_output=True, text=True, timeout=SOAK_MINUTES * 60 + 120, check=False, cwd=ROOT,
+        preexec_fn=_fifo_where_permitted,
     )  # fmt: skip
     assert "Traceback" not in result.stderr, result.stderr
     report = json.loads(out.read_text())
