@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.analysis.plots import report_plots
-from bench.analysis.runs import RunSeries
+from bench.analysis.runs import RunSeries, describe_gaps, gaps
 from bench.analysis.segments import METRIC_INFO, METRIC_KEYS, Segment, segments
 from bench.contract.errors import ConfigError
 from bench.sim.metrics import HARD_SHARE_THRESHOLD_A
@@ -37,6 +37,15 @@ def _fmt(key: str, value: float) -> str:
     if abs(v) >= 100:
         return f"{v:.0f}"
     return f"{v:.3f}" if abs(v) < 10 else f"{v:.2f}"
+
+
+def default_report_dir(path: Path) -> Path:
+    """The report folder of a recording or SIL result, beside it and named after the whole
+    name: run.log -> run-log-report, run.asc -> run-asc-report (the two never share one),
+    metrics.json -> metrics-json-report, a SIL folder NAME -> NAME-report."""
+    if path.is_dir():
+        return path.with_name(path.name + "-report")
+    return path.with_name(path.name.replace(".", "-") + "-report")
 
 
 def format_segments(segs: Sequence[Segment]) -> str:
@@ -83,8 +92,9 @@ def write_report(
             "switch_settle_s": switch_settle_s,
             "runs": [
                 {"label": r.label, "source": r.source, "sample_rate_hz": r.sample_rate_hz,
-                 "duration_s": float(r.time_s.size / r.sample_rate_hz), "road": r.road,
+                 "duration_s": _duration_s(r), "samples": int(r.time_s.size), "road": r.road,
                  "receive_check": r.screened,
+                 "gaps": [g.__dict__ for g in gaps(r)], "gaps_summary": describe_gaps(gaps(r)),
                  "changes": [c.__dict__ for c in r.changes]}
                 for r in runs
             ],
@@ -104,6 +114,13 @@ def write_report(
     return Report(segs, files, md_path)
 
 
+def _duration_s(run: RunSeries) -> float:
+    """Plant time the run spans (first to last sample, one period more), gaps included."""
+    if run.time_s.size == 0:
+        return 0.0
+    return float(run.time_s[-1] - run.time_s[0]) + 1.0 / run.sample_rate_hz
+
+
 def _json_default(value: object) -> object:
     if isinstance(value, np.generic):
         return value.item()
@@ -121,11 +138,13 @@ def _markdown(
 ) -> str:
     lines = [f"# {title}", ""]
     for r in runs:
+        found = gaps(r)
         lines.append(
-            f"- **{r.label}**: {r.time_s.size / r.sample_rate_hz:.1f} s at "
+            f"- **{r.label}**: {_duration_s(r):.1f} s at "
             f"{r.sample_rate_hz:g} Hz; metrics from {r.source}"
             + (f"; road `{r.road}`" if r.road else "")
             + (f"; receive check of the recording: {r.screened}" if r.screened else "")
+            + (f"; **{describe_gaps(found)}** (left empty in the plots)" if found else "")
         )
     lines += [
         "",

@@ -83,6 +83,46 @@ class RunSeries:
         )
 
 
+GAP_PERIODS = 1.5
+"""Consecutive samples further apart than this many sample periods have a gap between them."""
+
+
+@dataclass(frozen=True)
+class Gap:
+    """Missing samples in a run: from start_s (the last sample before) for length_s."""
+
+    start_s: float
+    length_s: float
+    samples: int
+
+
+def gaps(run: RunSeries) -> list[Gap]:
+    """The gaps of a run (missing sensor periods of a recording: frames lost, a stalled plant,
+    a recorder that fell behind), in time order. SIL runs have none."""
+    if run.time_s.size < 2 or run.sample_rate_hz <= 0:
+        return []
+    period = 1.0 / run.sample_rate_hz
+    dt = np.diff(run.time_s)
+    where = np.flatnonzero(dt > GAP_PERIODS * period)
+    return [
+        Gap(float(run.time_s[i]), float(dt[i] - period), round(float(dt[i]) / period) - 1)
+        for i in where
+    ]
+
+
+def describe_gaps(found: list[Gap]) -> str:
+    """ "no gap", or e.g. "3 gaps, 120 samples missing (0.240 s); longest 214 ms at 12.30 s"."""
+    if not found:
+        return "no gap"
+    longest = max(found, key=lambda g: g.length_s)
+    missing = sum(g.samples for g in found)
+    lost_s = sum(g.length_s for g in found)
+    return (
+        f"{len(found)} gap{'s' if len(found) != 1 else ''}, {missing} samples missing "
+        f"({lost_s:.3f} s); longest {longest.length_s * 1e3:.0f} ms at {longest.start_s:.2f} s"
+    )
+
+
 def run_from_sil(result: SilResult, label: str | None = None) -> RunSeries:
     """A SIL result as a run (true outputs at every plant step)."""
     n = result.time_s.size

@@ -8,7 +8,7 @@ import json
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -82,12 +82,24 @@ def write_outputs(results: Sequence[SilResult], out_dir: Path, plots: bool = Tru
     return written
 
 
+def _window_s(time_s: Any, wheel_load_n: Any, config: Any) -> float:
+    """The Fig. 3/4 window of a SIL run: bench.analysis.plots.window_s of its wheel load after
+    the settle time, within the metrics window."""
+    from bench.analysis.plots import window_s
+
+    longest = min(2.0, config.duration_s - config.settle_s)
+    keep = time_s >= config.settle_s
+    rate = 1.0 / float(time_s[1] - time_s[0]) if time_s.size > 1 else 0.0
+    return window_s(wheel_load_n[keep], rate, longest)
+
+
 def _plots(results: Sequence[SilResult], out_dir: Path) -> list[Path]:
-    """The paper's Fig. 3 and 4: the last 2 s (at most the metrics window) of each strategy."""
+    """The paper's Fig. 3 and 4: the last few road-response periods (at most 2 s and the
+    metrics window) of each strategy."""
     from bench.analysis.plots import Trace, paper_figures
 
     config = results[0].config
-    window_s = min(2.0, config.duration_s - config.settle_s)
+    window_s = _window_s(results[0].time_s, results[0].wheel_load_n, config)
     traces = []
     for r in results:
         keep = r.time_s >= r.time_s[-1] - window_s
@@ -192,7 +204,7 @@ def _full_car_plots(results: Sequence[FullCarSilResult], out_dir: Path) -> list[
     from bench.analysis.plots import Trace, paper_figures
 
     config = results[0].config
-    window_s = min(2.0, config.duration_s - config.settle_s)
+    window_s = _window_s(results[0].time_s, results[0].wheel_load_n[0], config)
     traces = []
     for r in results:
         keep = r.time_s >= r.time_s[-1] - window_s

@@ -19,7 +19,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "into strategy segments and write metrics, PNG plots and report.md.",
     )
     p.add_argument("path", type=Path, metavar="FILE", help="recording, SIL folder or metrics.json")
-    p.add_argument("--out", type=Path, help="report folder (default: FILE's name + '-report')")
+    p.add_argument(
+        "--out",
+        type=Path,
+        help="report folder (default beside FILE: run.log gives run-log-report/, run.asc "
+        "run-asc-report/, a SIL folder NAME NAME-report/)",
+    )
     p.add_argument(
         "--settle",
         type=non_negative_float,
@@ -38,14 +43,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from bench.analysis.loading import load_runs
-    from bench.analysis.report import format_segments, write_report
+    from bench.analysis.report import default_report_dir, format_segments, write_report
+    from bench.analysis.runs import describe_gaps, gaps
     from bench.contract.dbc import load_database
 
     path: Path = args.path
     db = load_database(args.dbc)
     runs, sil_settle = load_runs(path, db)
     settle = args.settle if args.settle is not None else (sil_settle or 3.0)
-    out = args.out or path.with_name(path.stem + "-report")
+    out = args.out or default_report_dir(path)
     report = write_report(
         runs,
         out,
@@ -56,6 +62,9 @@ def run(args: argparse.Namespace) -> int:
     )
     for r in runs:
         print(f"{r.label}: {r.time_s.size} samples at {r.sample_rate_hz:g} Hz; from {r.source}")
+        found = gaps(r)
+        if found:
+            print(f"  {describe_gaps(found)} (flagged in report.md, left empty in the plots)")
     print(format_segments(report.segments))
     for r in runs:
         for c in r.changes:
