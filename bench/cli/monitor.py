@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from bench.runtime.args import positive_float, positive_int
 
@@ -56,15 +57,41 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--absolute", action="store_true", help="Unix timestamps instead of seconds since start"
     )
     p.add_argument("--raw", action="store_true", help="show the data bytes of every frame too")
+    p.add_argument(
+        "--table",
+        action="store_true",
+        help="one row per message instead of a line per frame: count, rate, period jitter and "
+        "the last decoded values, redrawn in place on a terminal (every 5 s when piped)",
+    )
+    p.add_argument(
+        "--every",
+        type=positive_float,
+        metavar="S",
+        help="--table: redraw period (0.5 s; 5 s piped)",
+    )
     add_bus_arguments(p)
     p.set_defaults(run=run)
 
 
+def _shown_path(path: Path) -> str:
+    """The path relative to the working folder when it lies below it, else as it is."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def run(args: argparse.Namespace) -> int:
     from bench.contract.dbc import load_database
+    from bench.contract.errors import ConfigError
     from bench.rig.monitor import FrameFormatter, monitor, resolve_messages, resolve_nodes
+    from bench.rig.monitor_table import MessageTable, monitor_table
     from bench.runtime.bus import bus_config_from_args, for_fd, open_bus, require_fd
 
+    if args.table and (args.count is not None or args.absolute):
+        raise ConfigError("--count and --absolute are for the line view, not --table")
+    if args.every is not None and not args.table:
+        raise ConfigError("--every is for --table")
     db = load_database(args.dbc)
     formatter = FrameFormatter(
         db,
@@ -81,7 +108,20 @@ def run(args: argparse.Namespace) -> int:
     except BaseException:
         bus.shutdown()
         raise
-    print(f"monitor: {config.describe()}, DBC {db.path}", file=sys.stderr, flush=True)
+    # Two lines: bus and DBC path together passed 100 columns.
+    print(f"monitor: {config.describe()}\nmonitor: DBC {_shown_path(db.path)}", file=sys.stderr,
+          flush=True)  # fmt: skip
+    if args.table:
+        table = MessageTable(formatter)
+        try:
+            reason = monitor_table(
+                bus, table, sys.stdout, tty=sys.stdout.isatty(), every_s=args.every,
+                duration_s=args.duration, bus_name=config.describe(),
+            )  # fmt: skip
+        finally:
+            bus.shutdown()
+        print(f"monitor: {table.received} frames received ({reason})", file=sys.stderr)
+        return 0
     try:
         reason = monitor(
             bus,

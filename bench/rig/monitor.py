@@ -137,6 +137,11 @@ class FrameFormatter:
         self._cache: dict[int, _Entry | None] = {}
         self.counts = MonitorCounts()
 
+    @property
+    def filtered(self) -> bool:
+        """A message or node filter is set (unknown ids and error frames are hidden)."""
+        return self._filtered
+
     def _entry(self, key: int, arbitration_id: int, extended: bool) -> _Entry | None:
         try:
             message = self._db.db.get_message_by_frame_id(arbitration_id)
@@ -204,6 +209,30 @@ class FrameFormatter:
             return None
         counts.shown += 1
         head = f"{self._stamp(msg)} {id_text}  {entry.label}"
+        values, decodable = self._values(entry, msg)
+        if not decodable:
+            counts.undecodable += 1
+        return f"{head} {values}"
+
+    def entry_of(self, msg: can.Message) -> _Entry | None:
+        """The DBC message of a (data) frame as prepared for display, None when unknown."""
+        extended = msg.is_extended_id
+        key = msg.arbitration_id | EXTENDED_KEY if extended else msg.arbitration_id
+        try:
+            return self._cache[key]
+        except KeyError:
+            return self._entry(key, msg.arbitration_id, extended)
+
+    def values_text(self, msg: can.Message) -> tuple[str, bool]:
+        """What a monitor line shows after the message label: the decoded Name=value[unit]
+        items (raw bytes with --raw), or "!! undecodable: ..."; and whether it decoded. Counts
+        nothing; for a frame of a known id (see entry_of)."""
+        entry = self.entry_of(msg)
+        if entry is None:
+            return f"?? unknown {_raw(msg)}", False
+        return self._values(entry, msg)
+
+    def _values(self, entry: _Entry, msg: can.Message) -> tuple[str, bool]:
         data = msg.data
         message = entry.message
         if entry.packet and 0 < len(data) <= message.length:
@@ -211,23 +240,22 @@ class FrameFormatter:
             padded = bytes(data) + bytes(message.length - len(data))
             decoded = cast("dict[str, Any]", message.decode(padded, decode_choices=True))
             values = " ".join(entry.formatters[name](value) for name, value in decoded.items())
-            return f"{head} {values} {_raw(msg)}"
+            return f"{values} {_raw(msg)}", True
         if len(data) != message.length:
-            counts.undecodable += 1
             return (
-                f"{head} !! undecodable: {len(data)} bytes, DBC says {message.length} {_raw(msg)}"
+                f"!! undecodable: {len(data)} bytes, DBC says {message.length} {_raw(msg)}",
+                False,
             )
         try:
             decoded = cast("dict[str, Any]", message.decode(bytes(data), decode_choices=True))
         except Exception as exc:  # cantools DecodeError and friends: never a traceback
-            counts.undecodable += 1
             reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            return f"{head} !! undecodable: {reason} {_raw(msg)}"
+            return f"!! undecodable: {reason} {_raw(msg)}", False
         formatters = entry.formatters
         values = " ".join(formatters[name](value) for name, value in decoded.items())
         if self._raw:
-            return f"{head} {_raw(msg)}  {values}"
-        return f"{head} {values}"
+            return f"{_raw(msg)}  {values}", True
+        return values, True
 
 
 def _names(values: list[str] | None) -> list[str]:

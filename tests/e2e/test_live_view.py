@@ -125,3 +125,45 @@ def test_piped_every_line_fits_and_the_compact_line_comes_every_5_s(tmp_path: Pa
     assert [line.split()[0] for line in compact] == ["t=5s", "t=10s"], result.stdout
     for line in compact:
         assert re.fullmatch(r"t=\d+s skyhook: PLANT RUN \d+Hz \d+ovr ECU RUN .*", line), line
+
+
+def test_monitor_table_redraws_one_row_per_message_within_100_columns(tmp_path: Path) -> None:
+    """`bench monitor --table` on the pty beside a running bench: the table is redrawn in
+    place (one column-head row on the screen), a row per message of the bench with its rate
+    near the DBC's (sensor frames 500 Hz) and its decoded values, every line within 100
+    columns."""
+    from bench.contract.dbc import load_database
+    from tests.e2e.conftest import start_bench
+
+    args = bus_args()
+    bench = start_bench(["up", "--duration", "40", "--quiet", "--log-dir", str(tmp_path / "logs"),
+                         *args], tmp_path / "up.out")  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while "nodes PLANT" not in (tmp_path / "up.out").read_text():
+            assert time.monotonic() < deadline and bench.poll() is None
+            time.sleep(0.2)
+        time.sleep(2.0)  # the nodes import and start sending
+        chunks = run_on_pty(["monitor", "--table", "--duration", "4", "--every", "0.5", *args])
+    finally:
+        bench.send_signal(2)
+        bench.wait(timeout=60)
+    data = b"".join(c for _, c in chunks)
+    text = data.decode()
+    assert "\x1b[2J" not in text and "\x1b[H" not in text  # redrawn in place, no wipe
+    for line in ESCAPES.sub("", text).replace("\r\n", "\n").split("\n"):
+        assert len(line) <= COLUMNS, line
+    assert text.count("message") >= 4  # redrawn several times ...
+    screen = rendered(data)
+    assert sum(line.strip().startswith("id message") for line in screen) == 1, (
+        screen
+    )  # ... in place
+    rows = {line.split()[1]: line for line in screen if len(line.split()) > 1}
+    db = load_database()
+    for name in ("SENS_ACCEL", "SENS_LOAD_TRAVEL", "DAMPER_CMD", "DAMPER_STATE", "PLANT_STATUS"):
+        assert name in rows, screen
+    hz = float(rows["SENS_ACCEL"].split()[4])
+    want = 1.0 / db.cycle_time_s("SENS_ACCEL")
+    assert hz == pytest.approx(want, rel=0.2), rows["SENS_ACCEL"]
+    assert "BodyAccel=" in rows["SENS_ACCEL"]
+    assert any(line.startswith("monitor: ") and "frames received" in line for line in screen)
