@@ -35,6 +35,7 @@ COMMANDS = (
     "a2l",
     "status",
     "replay",
+    "ui",
 )
 """Subcommand modules in bench/cli, each with register(subparsers) and run(args) -> int."""
 

@@ -111,6 +111,21 @@ def test_bench_sil_from_another_folder(installed: Path, tmp_path: Path) -> None:
     assert not (tmp_path / "bench" / "__init__.py").exists()
 
 
+def test_the_wheel_carries_the_dashboard_page(wheel: Path) -> None:
+    names = set(zipfile.ZipFile(wheel).namelist())
+    static = ROOT / "bench" / "rig" / "ui_static"
+    files = {f"bench/rig/ui_static/{p.name}" for p in static.iterdir() if p.is_file()}
+    assert {"bench/rig/ui_static/index.html", "bench/rig/ui_static/dashboard.js"} <= files
+    assert files <= names
+
+
+def test_without_aiohttp_bench_ui_says_how_to_get_it(installed: Path, tmp_path: Path) -> None:
+    result = _run([str(installed / "bench"), "ui", "--duration", "1"], cwd=tmp_path)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert "pip install 'suspension-hil-bench[ui]'" in result.stderr
+    assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
+
+
 # -- the FMI extra ------------------------------------------------------------------------
 # In file order: first without FMPy (the plain install), then with the [fmi] extra added.
 
