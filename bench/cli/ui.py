@@ -26,6 +26,10 @@ if TYPE_CHECKING:
     from bench.rig.dashboard_bus import DashboardBus
     from bench.rig.dashboard_server import DashboardServer
 
+RECEIVE_BUFFER_BYTES = 1024 * 1024
+"""The dashboard's receive buffer: about a second of frames. Starved by a loaded host, the kernel
+drops what arrives while it is full (gaps in the charts) rather than queueing seconds of the bus
+in front of the answers to the page's requests (bench up's nodes and recorders keep 4 MB)."""
 NO_FRAMES_NOTICE_S = 3.0
 """With no frame heard this long after start, one line says so (is a bench up on this bus?)."""
 
@@ -88,7 +92,13 @@ def run(args: argparse.Namespace) -> int:
     from bench.rig.dashboard_bus import DashboardBus
     from bench.rig.dashboard_data import DashboardData
     from bench.rig.dashboard_server import DashboardServer
-    from bench.runtime.bus import bus_config_from_args, for_fd, open_bus, require_fd
+    from bench.runtime.bus import (
+        bus_config_from_args,
+        for_fd,
+        limit_receive_buffer,
+        open_bus,
+        require_fd,
+    )
 
     db = load_database(args.dbc)
     config = for_fd(bus_config_from_args(args), db.is_fd)
@@ -96,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         if db.is_fd:
             require_fd(bus, config, db.path.name)
+        limit_receive_buffer(bus, RECEIVE_BUFFER_BYTES)
         data = DashboardData(db)
         thread = DashboardBus(bus, db, data)
         server = DashboardServer(db, data, thread, config.name(), args.timeout)

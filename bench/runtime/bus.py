@@ -165,11 +165,26 @@ frames/s (a recorder under load, or any process in a software-emulated VM)."""
 SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
 
 
-def _enlarge_receive_buffer(bus: can.BusABC) -> None:
+def _receive_socket(bus: can.BusABC) -> socket.socket | None:
     sock = getattr(getattr(bus, "_multicast", None), "_socket", None)  # udp_multicast
     if sock is None:
         sock = getattr(bus, "socket", None)  # socketcan
-    if not isinstance(sock, socket.socket):
+    return sock if isinstance(sock, socket.socket) else None
+
+
+def limit_receive_buffer(bus: can.BusABC, nbytes: int) -> None:
+    """Ask for a receive buffer of at most nbytes (udp_multicast, socketcan; best effort): a
+    reader that wants fresh frames more than every frame (a dashboard) then loses the oldest
+    when it is starved, instead of falling seconds behind the bus."""
+    sock = _receive_socket(bus)
+    if sock is not None:
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, nbytes)
+
+
+def _enlarge_receive_buffer(bus: can.BusABC) -> None:
+    sock = _receive_socket(bus)
+    if sock is None:
         return
     # Best effort: the default buffer still works at the bench's rates. SO_RCVBUFFORCE (root)
     # passes the net.core.rmem_max cap that limits SO_RCVBUF.

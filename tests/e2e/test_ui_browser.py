@@ -1,0 +1,197 @@
+"""`bench ui` in a real browser: a real `bench up` on udp_multicast, a real `bench ui` process,
+and headless Debian Chromium (/usr/bin/chromium) driven by Playwright. The page loads, its
+charts update, choosing minimax makes the controller acknowledge it (checked on the bus, in
+CTRL_STATUS page 2), an out-of-range parameter is refused on the page, a malformed message is
+a shown error, and the console has no errors. Also: the one-line errors of the command.
+
+BENCH_UI_SCREENSHOT=PATH also saves the screenshot there (the README's
+docs/figures/ui-dashboard.png is made so)."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from tests.e2e.conftest import ROOT, one_line_error, run_bench, start_bench
+
+pytestmark = pytest.mark.e2e
+
+CHROMIUM = "/usr/bin/chromium"
+URL_RE = re.compile(r"ui: (http://127\.0\.0\.1:\d+/)")
+
+
+def _start_ui(args: list[str], log: Path) -> tuple[subprocess.Popen[bytes], str]:
+    proc = start_bench(["ui", "--port", "0", "--timeout", "15", *args], log)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        m = URL_RE.search(log.read_text(errors="replace"))
+        if m:
+            return proc, m.group(1)
+        if proc.poll() is not None:
+            break
+        time.sleep(0.2)
+    proc.kill()
+    raise AssertionError(f"bench ui did not start: {log.read_text()}")
+
+
+def _stop(proc: subprocess.Popen[bytes]) -> int:
+    proc.terminate()
+    try:
+        return proc.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait(timeout=10)
+
+
+def _ctrl_strategy(bus_args: list[str]) -> str:
+    """The controller's strategy from its next CTRL_STATUS page 2, heard on the bus."""
+    import can
+
+    from bench.contract.dbc import load_database
+    from bench.rig.client import BenchClient
+
+    kwargs = dict(a.split("=", 1) for a in bus_args[bus_args.index("--bus-kwargs") + 1 :])
+    bus = can.Bus(
+        interface="udp_multicast",
+        channel=bus_args[bus_args.index("--channel") + 1],
+        port=int(kwargs["port"]),
+        hop_limit=int(kwargs["hop_limit"]),
+    )
+    try:
+        return BenchClient(bus, load_database()).strategy(timeout_s=10)
+    finally:
+        bus.shutdown()
+
+
+@pytest.fixture
+def bench_and_ui(bus_args: list[str], tmp_path: Path) -> Iterator[str]:
+    bench = start_bench(
+        ["up", "--quiet", "--strategy", "skyhook", "--log-dir", str(tmp_path / "logs"),
+         *bus_args],
+        tmp_path / "up.out",
+    )  # fmt: skip
+    ui = None
+    try:  # the page itself shows when the nodes are up (no `bench get` on a loaded host)
+        ui, url = _start_ui(bus_args, tmp_path / "ui.out")
+        yield url
+    finally:
+        if ui is not None:
+            assert _stop(ui) == 0, (tmp_path / "ui.out").read_text()
+            assert "Traceback" not in (tmp_path / "ui.out").read_text()
+        _stop(bench)
+
+
+@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="needs Debian's chromium")
+def test_the_dashboard_in_chromium(bench_and_ui: str, bus_args: list[str], tmp_path: Path) -> None:
+    sync_api = pytest.importorskip("playwright.sync_api")
+    problems: list[str] = []
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,
+                                    args=["--no-sandbox"])  # fmt: skip
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 1050})
+            page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: problems.append(str(e)))
+            page.goto(bench_and_ui)
+            page.wait_for_function(  # every node's heartbeat, in state RUN
+                "document.querySelectorAll('#nodes tbody tr td.state-RUN').length === 3",
+                timeout=90_000,
+            )
+            page.wait_for_function("window.dashboard.seq > 5", timeout=30_000)
+            # The charts update: the last values differ between two reads.
+            first = page.evaluate("JSON.stringify(window.dashboard.last)")
+            page.wait_for_function(
+                f"JSON.stringify(window.dashboard.last) !== {first!r}", timeout=10_000
+            )
+            seq = page.evaluate("window.dashboard.seq")
+            page.wait_for_function(f"window.dashboard.seq > {seq} + 5", timeout=10_000)
+            assert page.get_attribute("canvas[data-key=body_accel]", "data-last") not in (
+                None, "NaN",
+            )  # fmt: skip
+
+            # minimax chosen on the page: the controller acknowledges it, on the bus too.
+            page.select_option("#strategy-select", "minimax")
+            page.click("#strategy-apply")
+            result = page.locator("#strategy-result")
+            page.wait_for_function(
+                "!document.getElementById('strategy-result').textContent.startsWith('sent')",
+                timeout=30_000,
+            )
+            assert result.inner_text() == "CTRL acknowledged strategy=minimax"
+            assert _ctrl_strategy(bus_args) == "minimax"
+            page.wait_for_function(
+                "document.getElementById('strategy').textContent === 'minimax'", timeout=10_000
+            )
+
+            # An out-of-range value is refused, and the refusal is shown beside the input.
+            page.fill("input[data-param='minimax.lead_s']", "5")
+            page.click("tr[data-param='minimax.lead_s'] button")
+            answer = page.locator("td[data-answer='minimax.lead_s']")
+            answer.filter(has_text="out of range").wait_for(timeout=10_000)
+            assert "minimax.lead_s = 5 is out of range [0, 0.1] s" in answer.inner_text()
+            assert "refused" in (answer.get_attribute("class") or "")
+            assert answer.is_visible()
+            # A good value is acknowledged by its owner.
+            page.fill("input[data-param='minimax.lead_s']", "0.02")
+            page.click("tr[data-param='minimax.lead_s'] button")
+            answer.filter(has_text="acknowledged").wait_for(timeout=30_000)
+            assert answer.inner_text() == "CTRL acknowledged minimax.lead_s=0.02"
+
+            # A malformed message from the page: an error shown in the page's messages.
+            page.evaluate("window.dashboard.sendRaw('{not json')")
+            page.locator("#log li.error").first.wait_for(timeout=10_000)
+            assert "message is not JSON" in page.locator("#log li.error").first.inner_text()
+
+            page.wait_for_function(
+                "document.querySelectorAll('#nodes tbody tr td.state-RUN').length === 3",
+                timeout=30_000,
+            )
+            shot = tmp_path / "ui-dashboard.png"
+            page.screenshot(path=str(shot), full_page=True)
+        finally:
+            browser.close()
+    assert shot.stat().st_size > 10_000
+    if os.environ.get("BENCH_UI_SCREENSHOT"):
+        shutil.copyfile(shot, os.environ["BENCH_UI_SCREENSHOT"])
+    assert problems == [], problems
+
+
+def test_a_port_in_use_is_one_line(bus_args: list[str]) -> None:
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        result = run_bench(["ui", "--port", str(port), "--duration", "1", *bus_args])
+    one_line_error(result, f"cannot serve on 127.0.0.1:{port}")
+
+
+def test_bad_options_are_one_line(bus_args: list[str]) -> None:
+    one_line_error(run_bench(["ui", "--port", "70000", *bus_args]), "--port")
+    one_line_error(run_bench(["ui", "--host", "no.such.host.invalid", "--duration", "1",
+                              *bus_args]), "cannot serve on no.such.host.invalid")  # fmt: skip
+
+
+def test_no_bench_on_the_bus_is_one_notice(bus_args: list[str]) -> None:
+    result = run_bench(["ui", "--port", "0", "--duration", "4", *bus_args])
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("ui: http://127.0.0.1:")
+    assert "no frames on udp_multicast" in result.stderr and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_ui_is_registered_with_its_help() -> None:
+    result = subprocess.run(
+        [sys.executable, "-m", "bench", "ui", "--help"], capture_output=True, text=True,
+        cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)), check=True,
+    )  # fmt: skip
+    assert "--port" in result.stdout and "--host" in result.stdout
