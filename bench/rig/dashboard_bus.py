@@ -139,7 +139,8 @@ class DashboardBus:
                 msg = self.client.recv(RECV_S)
                 if msg is not None:
                     self.data.feed(msg)
-                self._record(msg)
+                if self._sink is not None:
+                    self._record(msg)
                 if self._waiting:
                     self._settle()
         except BenchError as exc:  # the bus failed (BusError): the page shows why

@@ -35,8 +35,9 @@ from bench.rig.status_view import BusView, key_signals
 
 WINDOW_S = 10.0
 """The charts' time window."""
-CAPACITY = 8192
-"""Samples kept per signal: 16 s of the 500 Hz frames, more than the window."""
+CAPACITY = 6144
+"""Samples kept per signal: 12.3 s of the 500 Hz frames, a little more than the window (each
+tick decimates the whole ring)."""
 MAX_COLUMNS = 4096
 """Most pixel columns a page may ask for."""
 ABSORB_FRAMES = 2048
