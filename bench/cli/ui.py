@@ -6,8 +6,8 @@ when asked, since the page drives the bench). The page shows live strip charts o
 signals over 10 s (min/max per pixel column, so no peak is lost), the nodes' health and the bus
 load, and has controls for the strategy, the runtime parameters (with units and ranges; the
 owning node's acknowledgement or refusal shown), fault injection (`bench fault`'s grammar) and
-a recording to a file. The first line on stdout is the address. Ctrl-C or SIGTERM stops;
---duration S stops after S seconds.
+a recording to a file. The first line on stdout is the address. --timeout is the wait for each
+node's answer (2 s). Ctrl-C or SIGTERM stops; --duration S stops after S seconds.
 """
 
 from __future__ import annotations
