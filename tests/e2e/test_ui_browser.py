@@ -89,9 +89,11 @@ def bench_and_ui(bus_args: list[str], tmp_path: Path) -> Iterator[str]:
         _stop(bench)
 
 
-@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="needs Debian's chromium")
 def test_the_dashboard_in_chromium(bench_and_ui: str, bus_args: list[str], tmp_path: Path) -> None:
-    sync_api = pytest.importorskip("playwright.sync_api")
+    # Fails, never skips, without the browser: .ci/run installs it (as gcc for the FMU tests).
+    assert Path(CHROMIUM).exists(), "needs Debian's chromium: apt-get install chromium"
+    from playwright import sync_api  # the dev extra has it
+
     problems: list[str] = []
     with sync_api.sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,

@@ -16,10 +16,7 @@ from typing import Any
 
 import can
 import pytest
-
-pytest.importorskip("aiohttp")
-
-from aiohttp import WSMsgType
+from aiohttp import WSMsgType  # the dev extra has it (and the ui extra)
 from aiohttp.test_utils import TestClient, TestServer
 
 from bench.contract import signals
