@@ -38,14 +38,23 @@ CTRL_STATUS is what catches it."""
 def test_live_scenario_report_agrees_with_sil(tmp_path: Path, bus_args: list[str]) -> None:
     path = ROOT / "scenarios" / "live_short.toml"
     out = tmp_path / "live"
-    # The nodes at SCHED_FIFO 10 (where permitted: root, as in CI), as the README recommends on
-    # a loaded machine; bench run and bench up stay in the normal class. A clean-clone CI run
-    # without it had a stall (ECU fail-safe 1.3 % of the MiniMax segment) and MiniMax 5.2 % off,
-    # and with every process at SCHED_FIFO 10 (bench run's listener and bench up's recorder too,
-    # which at one priority are never preempted) runs here failed more often (up to 6.5 %
-    # fail-safe); the bounds below were measured without fail-safe.
-    result = run_bench(["run", str(path), "--live", "--out", str(out),
-                        "--node-arg=--rt-priority=10", *bus_args], timeout_s=180)  # fmt: skip
+    # Default scheduling, as the bounds below were measured (no fail-safe in any run). A run
+    # in which the ECU went to fail-safe (a host stall over its 20 ms command timeout: a
+    # clean-clone CI run had 1.3 % of the MiniMax segment, and MiniMax came 5.2 % off) is no
+    # comparison of the physics: then the scenario runs once more, and that run must be clean
+    # and agree. (SCHED_FIFO did not help: with every process at FIFO 10 runs failed more
+    # often, and with only the nodes at FIFO 10, `--node-arg=--rt-priority=10`, the
+    # controller's acknowledgements reached bench run after its 2 s timeout.)
+    for attempt in (1, 2):
+        result = run_bench(["run", str(path), "--live", "--out", str(out), *bus_args],
+                           timeout_s=180)  # fmt: skip
+        if result.returncode != 0 or attempt == 2:
+            break
+        shares = [s["metrics"]["failsafe_share"]
+                  for s in json.loads((out / "report.json").read_text())["segments"]]  # fmt: skip
+        if max(shares) == 0.0:
+            break
+        print(f"live run 1 had ECU fail-safe in {max(shares):.1%} of a segment: running again")
     assert result.returncode == 0, result.stdout + result.stderr
     assert "metrics from plant truth (PLANT_TRUTH frames)" in result.stdout
     assert "bench run: all 3 criteria passed" in result.stdout
@@ -66,6 +75,7 @@ def test_live_scenario_report_agrees_with_sil(tmp_path: Path, bus_args: list[str
     }
     for strategy in ("skyhook", "minimax"):
         failsafe = live[strategy]["metrics"]["failsafe_share"]
+        assert failsafe == 0.0, f"ECU fail-safe {failsafe:.1%} of the live {strategy} segment"
         for key in ("body_accel_rms_mps2", "body_accel_wk_rms_mps2", "wheel_load_std_n"):
             got = live[strategy]["metrics"][key]
             want = sil[strategy].metrics[key]
