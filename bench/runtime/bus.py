@@ -174,8 +174,9 @@ def _receive_socket(bus: can.BusABC) -> socket.socket | None:
 
 def limit_receive_buffer(bus: can.BusABC, nbytes: int) -> None:
     """Ask for a receive buffer of at most nbytes (udp_multicast, socketcan; best effort): a
-    reader that wants fresh frames more than every frame (a dashboard) then loses the oldest
-    when it is starved, instead of falling seconds behind the bus."""
+    reader that wants fresh frames more than every frame (a dashboard) then loses frames
+    while it is starved (the kernel drops what arrives at a full buffer), instead of falling
+    seconds behind the bus."""
     sock = _receive_socket(bus)
     if sock is not None:
         with contextlib.suppress(OSError):
