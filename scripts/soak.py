@@ -33,6 +33,7 @@ detected or not recovered from, a node died, or bench up failed.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import random
@@ -89,6 +90,9 @@ FLOOD_ID = 0x000
 BASELINE_S = 10.0
 """A counter's rate before a fault is taken over at least this long (a rate over the fault's
 own 1-2 s is too noisy with hostile traffic and a loaded machine)."""
+BUSY_MARGIN_S = 0.5
+"""An earlier fault's window, for the background rate, lasts this long past its end (its
+counters move during it; a 12 ms delay's deadline misses come within it)."""
 GROUP = "239.192.77.1"
 XCP_REQUESTS = frozenset({"XCP_CTRL_REQUEST", "XCP_ECU_REQUEST"})
 
@@ -194,18 +198,50 @@ def _reading(pages: list[tuple[float, dict[str, float]]], name: str, frame_id: i
     return found[0] if after else found[-1]
 
 
+def _readings(pages: list[tuple[float, dict[str, float]]], name: str,
+              frame_id: int | None) -> list[tuple[float, float]]:  # fmt: skip
+    """(time, value) of the counter in every page that carries it, in time order."""
+    return [(t, v[name]) for t, v in pages if name in v
+            and (frame_id is None or int(v.get("E2EFrameId", -1)) == frame_id)]  # fmt: skip
+
+
+def _clean_rate(readings: list[tuple[float, float]], name: str, until: float,
+                busy: list[tuple[float, float]]) -> float | None:  # fmt: skip
+    """The counter's background rate (per s) over the BASELINE_S of fault-free time before
+    ``until``: the rises between consecutive readings whose interval touches no fault window
+    in ``busy`` (an earlier fault's own rise is no background; a 12 ms delay just before a
+    30 ms one made the latter's single deadline miss look like background). None without."""
+    wrap = WRAP[name]
+    rise = span = 0.0
+    earlier = [r for r in readings if r[0] <= until]
+    for (t0, v0), (t1, v1) in reversed(list(itertools.pairwise(earlier))):
+        if span >= BASELINE_S or until - t0 > 6 * BASELINE_S:
+            break
+        if any(a <= t1 and t0 <= b for a, b in busy):
+            continue
+        rise += (v1 - v0) % wrap
+        span += t1 - t0
+    return rise / span if span > 0 else None
+
+
 def _rise(pages: list[tuple[float, dict[str, float]]], name: str, frame_id: int | None,
-          t0: float, t1: float) -> tuple[float, float] | None:  # fmt: skip
-    """How much more the counter rose over the fault [t0, t1] than its rate just before would
-    give (its change over the span before, scaled), or None without readings."""
+          t0: float, t1: float,
+          busy: list[tuple[float, float]] | None = None) -> tuple[float, float] | None:  # fmt: skip
+    """How much more the counter rose over the fault [t0, t1] than its rate before would give:
+    its change over the span before (at least BASELINE_S), scaled; with ``busy`` (the windows
+    of earlier faults) the rate over fault-free time only (see _clean_rate). None without
+    readings."""
     before = _reading(pages, name, frame_id, t0, after=False)
     after = _reading(pages, name, frame_id, t1, after=True)
     if before is None or after is None:
         return None
     span = after[0] - before[0]
-    earlier = _reading(pages, name, frame_id, before[0] - max(span, BASELINE_S), after=False)
     wrap = WRAP[name]
     during = (after[1] - before[1]) % wrap
+    if busy is not None:
+        clean = _clean_rate(_readings(pages, name, frame_id), name, before[0], busy)
+        return (during, during) if clean is None else (during, during - clean * span)
+    earlier = _reading(pages, name, frame_id, before[0] - max(span, BASELINE_S), after=False)
     if earlier is None or before[0] - earlier[0] <= 0:
         return during, during
     rate = ((before[1] - earlier[1]) % wrap) / (before[0] - earlier[0])
@@ -277,7 +313,12 @@ def judge_faults(seen: Observation, db: object, end_s: float) -> list[dict[str, 
             how = f"ECU FaultDutyRange {'seen' if detected else 'not seen'}"
         else:
             fid = None if evidence == "RxUnknown" else frame_id
-            rise = _rise(pages, evidence, fid, t_start, t_end)
+            # A deadline miss is judged against fault-free time only: its threshold is half a
+            # miss, and a 12 ms delay just before a 30 ms one made the latter's single miss
+            # look like background (1 of 2 missed in a 90 s run on a quiet machine).
+            busy = ([(a, b + BUSY_MARGIN_S) for a, b, *_ in injections if b < t_start]
+                    if evidence == "E2ETimeouts" else None)  # fmt: skip
+            rise = _rise(pages, evidence, fid, t_start, t_end, busy)
             if evidence == "RxUnknown":
                 # The babbler is a process of its own: on a loaded machine it sends fewer than
                 # its 2000 frames in its second. The plant must have counted at least half of
