@@ -132,7 +132,10 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
     for i, spec in enumerate(SCHEDULE):
         at = START_S + i * EVERY_S
         faults += ["--fault", f"{spec}@{at:g}s+{LENGTH_S:g}s"]
-    duration = START_S + len(SCHEDULE) * EVERY_S + 2.0  # the flood starts late: its process
+    # The flood, last, starts late: its process imports python-can first. In a clean-clone
+    # CI run (no bytecode written, PYTHONDONTWRITEBYTECODE=1) it came up 3.6 s after its
+    # marker, and a 2 s tail cut it off before the status pages after it: 7 s of tail.
+    duration = START_S + len(SCHEDULE) * EVERY_S + 7.0
     result = run_bench(
         ["up", "--duration", f"{duration:g}", "--quiet", "--strategy", "passive_soft",
          "--record", str(log), "--trace", str(trace), "--log-dir", str(tmp), *faults,
@@ -396,7 +399,7 @@ def test_plant_flags_missing_state_and_damps_hard(run: Run) -> None:
 
 def test_flood_is_counted_and_survived(run: Run) -> None:
     t_on = run.marker(FaultKind.FLOOD)
-    flood = [f for f in run.frames[0x000] if t_on <= f.t < t_on + 5]
+    flood = [f for f in run.frames[0x000] if t_on <= f.t < t_on + 8]  # may start 4 s late
     assert len(flood) > 1000
     for node in ("PLANT", "ECU", "CTRL"):
         before = run.status(node, 6, t_on - 3, t_on)
