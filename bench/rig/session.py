@@ -46,6 +46,8 @@ HEARTBEAT_S = 0.1
 AFTER_DEATH_S = 0.5
 """After a node died, the bus is still read this long, so the others' reaction is on record."""
 PUMP_BUDGET_S = 0.05
+FINAL_DRAIN_S = 3.0
+"""At the end of a run, the longest time bench up takes the frames still in the socket."""
 """Longest time one pass of bench up's loop takes frames off the bus before it looks at the
 clock again (duration, heartbeat, fault schedule); the frames left wait in the socket."""
 
@@ -300,6 +302,17 @@ class _Session:
                     self._pump(0.02, with_campaign=False)
 
             stop_all(self.nodes, options.stop_timeout_s, _while_stopping)
+            # The nodes are gone: what still waits in the socket is the end of the run (their
+            # last frames and status pages). Take it all, at most FINAL_DRAIN_S, before the
+            # recording closes (the pump's budget left it behind, so recordings lacked up to a
+            # few hundred of the frames the nodes had counted).
+            with contextlib.suppress(BenchError):
+                end = time.monotonic() + FINAL_DRAIN_S
+                while time.monotonic() < end:
+                    before = self.view.frames
+                    self._pump(0.05, with_campaign=False)
+                    if self.view.frames == before:
+                        break
             if self.recorder is not None:
                 self.recorder.close()
             self.bus.shutdown()
