@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import statistics
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -57,11 +58,8 @@ def rate_and_jitter(arrivals: deque[float] | list[float]) -> tuple[float, float]
     first, last = arrivals[0], arrivals[-1]
     if last <= first:
         return math.nan, math.nan
-    times = list(arrivals)
-    gaps = [b - a for a, b in itertools.pairwise(times)]
-    mean = sum(gaps) / len(gaps)
-    var = sum((g - mean) ** 2 for g in gaps) / len(gaps)
-    return (len(times) - 1) / (last - first), math.sqrt(var) * 1e3
+    gaps = [b - a for a, b in itertools.pairwise(arrivals)]
+    return len(gaps) / (last - first), statistics.pstdev(gaps) * 1e3
 
 
 class MessageTable:

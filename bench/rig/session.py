@@ -46,10 +46,10 @@ HEARTBEAT_S = 0.1
 AFTER_DEATH_S = 0.5
 """After a node died, the bus is still read this long, so the others' reaction is on record."""
 PUMP_BUDGET_S = 0.05
-FINAL_DRAIN_S = 3.0
-"""At the end of a run, the longest time bench up takes the frames still in the socket."""
 """Longest time one pass of bench up's loop takes frames off the bus before it looks at the
 clock again (duration, heartbeat, fault schedule); the frames left wait in the socket."""
+FINAL_DRAIN_S = 3.0
+"""At the end of a run, the longest time bench up takes the frames still in the socket."""
 
 
 @dataclass(frozen=True)
