@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
 
-from aiohttp import WSMsgType, web
+from aiohttp import WSCloseCode, WSMsgType, web
 
 from bench.contract.dbc import BenchDatabase
 from bench.contract.errors import BenchError, ConfigError
@@ -151,6 +151,14 @@ class DashboardServer:
         self.app.router.add_get("/", self._index)
         self.app.router.add_get("/ws", self._websocket)
         self.app.router.add_static("/static/", STATIC_DIR)
+        self.app.on_shutdown.append(self._close_pages)
+
+    async def _close_pages(self, _app: web.Application) -> None:
+        """On shutdown, close every page's websocket (aiohttp would otherwise wait up to its
+        shutdown timeout, 60 s, for open pages to leave before the process ends)."""
+        for page in list(self.pages):
+            with contextlib.suppress(ConnectionError, RuntimeError):
+                await page.ws.close(code=WSCloseCode.GOING_AWAY, message=b"bench ui stopped")
 
     # -- HTTP ------------------------------------------------------------------------------
 

@@ -9,6 +9,7 @@ docs/figures/ui-dashboard.png is made so)."""
 
 from __future__ import annotations
 
+import asyncio
 import os
 import re
 import shutil
@@ -197,3 +198,33 @@ def test_ui_is_registered_with_its_help() -> None:
         cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)), check=True,
     )  # fmt: skip
     assert "--port" in result.stdout and "--host" in result.stdout
+
+
+def test_sigterm_with_a_page_open_ends_at_once(bus_args: list[str], tmp_path: Path) -> None:
+    """A page left open does not hold `bench ui` at SIGTERM (aiohttp waits up to 60 s for open
+    websockets unless the server closes them): it ends within seconds, exit 0, and the page
+    gets close code 1001 (going away)."""
+    import aiohttp
+
+    proc, url = _start_ui(bus_args, tmp_path / "ui.out")
+
+    async def page() -> tuple[float, int | None]:
+        async with aiohttp.ClientSession() as session, session.ws_connect(url + "ws") as ws:
+            config = await ws.receive_json(timeout=10)
+            assert config["type"] == "config"
+            proc.terminate()
+            sent = time.monotonic()
+            while (await ws.receive(timeout=20)).type not in (
+                aiohttp.WSMsgType.CLOSE, aiohttp.WSMsgType.CLOSED, aiohttp.WSMsgType.CLOSING
+            ):  # fmt: skip
+                pass
+            return time.monotonic() - sent, ws.close_code
+
+    try:
+        waited_s, code = asyncio.run(page())
+        rc = proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert code == 1001 and waited_s < 5, (code, waited_s)
+    assert rc == 0, (tmp_path / "ui.out").read_text()
