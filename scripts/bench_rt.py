@@ -59,7 +59,7 @@ TARGETS = {
     "busload_ratio_tolerance": 0.05,
 }
 CLK_TCK = os.sysconf("SC_CLK_TCK")
-PIDS_RE = re.compile(r"nodes (.*?); logs in")
+PIDS_RE = re.compile(r"^bench up: nodes (.*)$")
 PID_RE = re.compile(r"(PLANT|ECU|CTRL) \(pid (\d+)\)")
 
 
@@ -128,16 +128,21 @@ def run_rig(dbc: Path, duration_s: float, node_args: list[str], workdir: Path) -
     reader = threading.Thread(target=read_stderr, daemon=True)
     reader.start()
     samples: list[tuple[float, dict[str, int | None]]] = []
-    if seen_pids.wait(120):
-        while proc.poll() is None:
-            samples.append((time.time(), {name: cpu_ticks(pid) for name, pid in pids.items()}))
-            time.sleep(0.25)
+    while not seen_pids.wait(0.1):
+        if proc.poll() is not None:
+            break
+    while proc.poll() is None:
+        samples.append((time.time(), {name: cpu_ticks(pid) for name, pid in pids.items()}))
+        time.sleep(0.25)
     stdout, _ = proc.communicate(timeout=duration_s + 120)
     reader.join(5)
     if proc.returncode != 0:
         raise SystemExit(
             f"bench_rt: bench up failed ({proc.returncode}): {''.join(stderr_lines)[-800:]}"
         )
+    if not pids:  # the CPU figures need them: a changed start-up line must not pass unseen
+        raise SystemExit(f"bench_rt: bench up printed no 'nodes ... (pid N)' line: "
+                         f"{''.join(stderr_lines)[-800:]}")  # fmt: skip
     return {"summary": stdout.strip(), "pids": pids, "cpu_samples": samples,
             "record": str(record), "argv": argv[1:]}  # fmt: skip
 

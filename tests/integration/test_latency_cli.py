@@ -126,3 +126,5 @@ def test_bench_rt_quick_writes_valid_json(tmp_path: Path) -> None:
         assert set(profile["busload"]) == {"500000", "1000000"}
     assert data["profiles"]["1khz"]["command_cycle_ms"] == 1.0
     assert "CPU per node" in result.stdout
+    for profile in data["profiles"].values():  # measured, not missing ("-" in the table)
+        assert set(profile["rig"]["cpu_s_per_s"]) == {"PLANT", "ECU", "CTRL"}, profile["rig"]
