@@ -22,12 +22,16 @@ pytestmark = pytest.mark.e2e
 DB = load_database()
 
 
-@pytest.fixture
-def bench_up(tmp_path: Path) -> Iterator[tuple[list[str], subprocess.Popen[bytes]]]:
+@pytest.fixture(scope="module")
+def bench_up(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> Iterator[tuple[list[str], subprocess.Popen[bytes]]]:
+    """One bench for the three owners: every value sent is refused, so none changes it."""
+    tmp_path = tmp_path_factory.mktemp("values")
     port = random.Random().randrange(40000, 60000)
     bus_args = ["--interface", "udp_multicast", "--channel", "239.192.77.1",
                 "--bus-kwargs", f"port={port}", "hop_limit=0"]  # fmt: skip
-    proc = start_bench(["up", "--duration", "60", "--quiet", "--log-dir",
+    proc = start_bench(["up", "--duration", "180", "--quiet", "--log-dir",
                         str(tmp_path / "logs"), *bus_args], tmp_path / "up.out")  # fmt: skip
     wait_until_up(bus_args)
     yield bus_args, proc
