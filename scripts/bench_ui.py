@@ -14,6 +14,11 @@ bus of this host (hop limit 0, a random port).
    /proc/<pid>/stat, over the connected span after a warm-up; also the receive lag of the
    last frame and the frame rate the dashboard counts (its health message).
 
+4. Beside it, over the same span, the baseline: a bare reader of the same bus (python-can's
+   recv() through bench.runtime.receive.Receiver, the way every bench reader opens the bus,
+   doing nothing with the frames), so the dashboard's own share shows as a ratio to what
+   receiving alone costs on this host and load.
+
 Prints the figures (and --json PATH); asserts nothing about wall-clock time. Target: at most
 0.15 s/s (15 % of one core) for the dashboard process.
 Usage: python scripts/bench_ui.py [--duration S] [--browser] [--json PATH]
@@ -69,6 +74,39 @@ def thread_cpu_s(pid: int) -> dict[str, float]:
             continue  # ended meanwhile
         out["loop" if int(task.name) == pid else "other threads"] += used
     return out
+
+
+BARE_READER = """
+import json, sys, time
+from bench.runtime.bus import bus_config_from_args, open_bus, add_bus_arguments
+from bench.runtime.receive import Receiver
+import argparse
+parser = argparse.ArgumentParser()
+add_bus_arguments(parser)
+parser.add_argument("--span", type=float)
+parser.add_argument("--wait", type=float)
+args = parser.parse_args()
+bus = open_bus(bus_config_from_args(args))
+receiver = Receiver(bus, "bare reader")
+end_wait = time.monotonic() + args.wait
+while time.monotonic() < end_wait:
+    receiver.recv(0.02)
+frames, t0, c0 = 0, time.monotonic(), time.process_time()
+while time.monotonic() - t0 < args.span:
+    if receiver.recv(0.02) is not None:
+        frames += 1
+wall = time.monotonic() - t0
+print(json.dumps({"cpu_s_per_s": (time.process_time() - c0) / wall, "frames_per_s": frames / wall}))
+bus.shutdown()
+"""
+"""A process that only receives (the baseline of step 4); it measures itself."""
+
+
+def start_bare_reader(bus: list[str], wait_s: float, span_s: float) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-c", BARE_READER, *bus, "--wait", f"{wait_s}", "--span", f"{span_s}"],
+        stdout=subprocess.PIPE, text=True, env=child_env(), cwd=REPO_ROOT,
+    )  # fmt: skip
 
 
 def start(argv: list[str], log: Path) -> subprocess.Popen[bytes]:
@@ -180,10 +218,13 @@ def main(argv: list[str] | None = None) -> int:
         try:
             url = wait_for_url(ui_log, ui)
             time.sleep(3.0)  # the nodes' start-up
+            bare = start_bare_reader(bus, args.warmup + 1.0, args.duration)
             if args.browser:
                 result = browser_client(url, args.duration, args.warmup, ui.pid)
             else:
                 result = asyncio.run(websocket_client(url, args.duration, args.warmup, ui.pid))
+            out, _ = bare.communicate(timeout=60)
+            result["baseline"] = json.loads(out)
         finally:
             for proc in (ui, up):
                 proc.terminate()
@@ -207,6 +248,10 @@ def main(argv: list[str] | None = None) -> int:
           f"<= {100 * TARGET_CPU:.0f} %)")  # fmt: skip
     split = ", ".join(f"{k} {v:.3f}" for k, v in result["thread_cpu_s_per_s"].items())
     print(f"  of which             {split} s/s")
+    base = result["baseline"]["cpu_s_per_s"]
+    print(f"  baseline             a bare reader of the same bus {base:.3f} s/s "
+          f"({result['baseline']['frames_per_s']:.0f} frames/s): the dashboard is "
+          f"{cpu / base:.2f}x receiving alone")  # fmt: skip
     print(f"  chart refresh        {result['chart_messages_per_s']:.1f} Hz at the client")
     if "page_stats" in result:
         stats = result["page_stats"]

@@ -156,6 +156,8 @@ class BenchClient:
 
     def service(self, now: float) -> None:
         """Give up requests past their deadline, send again those due; forget settled ones."""
+        if not self._pending:
+            return
         for p in self._pending:
             if not p.waiting:
                 continue

@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import queue
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from pathlib import Path
@@ -31,6 +32,13 @@ LOG = logging.getLogger(__name__)
 
 RECV_S = 0.02
 """Longest wait in one recv(): a job from the page waits at most this long to start."""
+PAUSE_S = 0.005
+"""After taking every waiting frame the thread sleeps this long, so the next pass finds a few
+frames waiting instead of waking up for each one: the plant's frames come in bursts every
+2 ms, and a wake-up per frame cost about as much CPU again as receiving it (scripts/bench_ui.py).
+The charts and the health lag by at most this much more."""
+DRAIN_MAX = 2048
+"""Most frames taken in one pass before the page's jobs get their turn."""
 
 
 class DashboardBus:
@@ -136,13 +144,13 @@ class DashboardBus:
         try:
             while not self._stop.is_set():
                 self._do_jobs()
-                msg = self.client.recv(RECV_S)
-                if msg is not None:
-                    self.data.feed(msg)
+                taken = self._drain()
                 if self._sink is not None:
-                    self._record(msg)
+                    self._record(None)  # flush when due
                 if self._waiting:
                     self._settle()
+                if taken:
+                    time.sleep(PAUSE_S)
         except BenchError as exc:  # the bus failed (BusError): the page shows why
             self.data.bus_error = str(exc)
             LOG.error("%s", exc)
@@ -157,6 +165,21 @@ class DashboardBus:
             while not self._jobs.empty():
                 _job, future = self._jobs.get_nowait()
                 future.set_exception(NodeError(self.data.bus_error or "the dashboard stopped"))
+
+    def _drain(self) -> int:
+        """Wait up to RECV_S for a frame, then take every frame already waiting (at most
+        DRAIN_MAX); how many were taken."""
+        msg = self.client.recv(RECV_S)
+        taken = 0
+        while msg is not None:
+            self.data.feed(msg)
+            if self._sink is not None:
+                self._record(msg)
+            taken += 1
+            if taken >= DRAIN_MAX:
+                break
+            msg = self.client.recv(0.0)
+        return taken
 
     def _do_jobs(self) -> None:
         while not self._jobs.empty():

@@ -5,8 +5,8 @@ and the bus load.
 The bus thread calls :meth:`DashboardData.feed` for every frame: status frames go to the
 BusView at once; a chart frame's timestamp and payload are only put aside. The web server's
 loop calls :meth:`DashboardData.chart_bytes` (which decodes the frames put aside in one numpy
-batch, bench.rig.frame_batch, into the ring buffers) and :meth:`DashboardData.health`. A lock
-guards the buffers; it is never held while decimating.
+batch, bench.rig.frame_batch, into the ring buffers, and folds the new samples into the column
+grids of bench.rig.column_grid) and :meth:`DashboardData.health`. A lock guards the buffers.
 
 Decimation keeps every peak: each pixel column of the window gets the minimum and the maximum
 of all the samples that fall in it, so a single 2 ms spike of the 500 Hz frames is one column
@@ -29,6 +29,7 @@ from bench.contract import signals
 from bench.contract.dbc import BenchDatabase
 from bench.contract.frames import frame_bits, frame_time_s
 from bench.contract.protocol import NODES
+from bench.rig.column_grid import ColumnGrid
 from bench.rig.frame_batch import FrameBatch
 from bench.rig.live_view import e2e_text, enum_name
 from bench.rig.status_view import BusView, key_signals
@@ -42,6 +43,8 @@ MAX_COLUMNS = 4096
 """Most pixel columns a page may ask for."""
 ABSORB_FRAMES = 2048
 """Pending chart frames of one message decoded at once when no page asks first."""
+GRID_IDLE_S = 5.0
+"""The column grids of a page width no page asked for this long are dropped."""
 LOAD_WINDOW_S = 1.0
 """Bus load and frame rate are averaged over this long."""
 
@@ -163,6 +166,15 @@ class MessageRing:
         self.count += n
         self.last = values[:, -1].copy()
 
+    def since(self, count: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The samples appended after the ring's running count was `count`, oldest first:
+        (times, rows x n); None when some of them are overwritten already."""
+        n = self.count - count
+        if n < 0 or n > self.t.size:
+            return None
+        index = (count + np.arange(n)) % self.t.size
+        return self.t[index], self.y[:, index]
+
 
 class DashboardData:
     """Everything the dashboard shows, fed frame by frame from the bus thread."""
@@ -193,6 +205,8 @@ class DashboardData:
             fid: ([], []) for fid in self._batches
         }
         """Chart frames not decoded yet: frame id -> (timestamps, payloads)."""
+        self._grids: dict[int, tuple[float, dict[int, ColumnGrid]]] = {}
+        """Page width -> (when last asked, monotonic s; the grid of each chart message)."""
         self.length_errors = 0
         self._lock = threading.Lock()
         self.frames = 0
@@ -200,6 +214,7 @@ class DashboardData:
         self.last_frame_s: float | None = None
         self.e2e: dict[str, dict[int, dict[str, float]]] = {n: {} for n in NODES}
         """Node -> E2E frame id -> its latest page-5 counters."""
+        self._bits_of_kind: dict[tuple[object, ...], float] = {}
         self._bits: deque[tuple[float, float]] = deque()
         self._bits_total = 0.0
         self.bitrate_bps = db.baudrate_bps
@@ -211,17 +226,26 @@ class DashboardData:
     # -- the bus thread ----------------------------------------------------------------
 
     def _frame_bits(self, msg: can.Message) -> float:
-        if msg.is_error_frame:
-            return 0.0
-        if msg.is_fd:
-            time_s = frame_time_s(
-                len(msg.data), fd=True, brs=bool(msg.bitrate_switch),
-                extended=bool(msg.is_extended_id), nominal_bps=self.bitrate_bps,
-                data_bps=self.db.data_bitrate_bps, stuffing="none",
-            )  # fmt: skip
-            return time_s * self.bitrate_bps
-        dlc = 0 if msg.is_remote_frame else msg.dlc
-        return frame_bits(dlc, extended=msg.is_extended_id, stuffing="none")
+        """The frame's length in nominal bit times (remembered per kind of frame)."""
+        kind = (msg.dlc, len(msg.data), msg.is_fd, msg.bitrate_switch, msg.is_extended_id,
+                msg.is_remote_frame, msg.is_error_frame)  # fmt: skip
+        bits = self._bits_of_kind.get(kind)
+        if bits is None:
+            if msg.is_error_frame:
+                bits = 0.0
+            elif msg.is_fd:
+                time_s = frame_time_s(
+                    len(msg.data), fd=True, brs=bool(msg.bitrate_switch),
+                    extended=bool(msg.is_extended_id), nominal_bps=self.bitrate_bps,
+                    data_bps=self.db.data_bitrate_bps, stuffing="none",
+                )  # fmt: skip
+                bits = time_s * self.bitrate_bps
+            else:
+                dlc = 0 if msg.is_remote_frame else msg.dlc
+                bits = float(frame_bits(dlc, extended=msg.is_extended_id, stuffing="none"))
+            if len(self._bits_of_kind) < 4096:  # hostile frames: bounded
+                self._bits_of_kind[kind] = bits
+        return bits
 
     def feed(self, msg: can.Message, now_s: float | None = None) -> None:
         """Take one frame from the bus (now_s: monotonic receive time)."""
@@ -285,26 +309,45 @@ class DashboardData:
         mod 2**24], then per chart its `columns` minima and `columns` maxima (NaN: no sample),
         then each chart's last value."""
         columns = max(1, min(MAX_COLUMNS, int(columns)))
-        t1 = time.time() if now_s is None else now_s
-        t0 = t1 - self.window_s
+        t_now = time.time() if now_s is None else now_s
         with self._lock:
             self._absorb()
-            copies = {fid: (r.t.copy(), r.y.copy()) for fid, r in self._rings.items()}
+            grids = self._grids_of(columns)
+            decimated = {}
+            for fid, ring in self._rings.items():
+                grid = grids[fid]
+                k_now = grid.column_of(t_now)
+                new = ring.since(grid.cursor)
+                if new is None:  # the page is new, or fell behind the ring: start over
+                    grid = grids[fid] = ColumnGrid(ring.y.shape[0], columns, self.window_s)
+                    new = ring.since(max(0, ring.count - ring.t.size))
+                    assert new is not None
+                grid.fold(*new, k_now)
+                grid.cursor = ring.count
+                decimated[fid] = grid.window(k_now)
             last = [self._rings[fid].last[row] for fid, row in self._place]
             frames = self.frames
         n = len(self.charts)
         out = np.empty(4 + 2 * n * columns + n, dtype=np.float32)
         out[:4] = (columns, n, self.window_s, frames % (1 << 24))
-        decimated = {
-            fid: decimate_many(t, list(y), t0, t1, columns) for fid, (t, y) in copies.items()
-        }
         for k, (fid, row) in enumerate(self._place):
-            lo, hi = decimated[fid][row]
+            lo, hi = decimated[fid][0][row], decimated[fid][1][row]
             base = 4 + 2 * k * columns
             out[base : base + columns] = lo
             out[base + columns : base + 2 * columns] = hi
         out[4 + 2 * n * columns :] = last
         return out
+
+    def _grids_of(self, columns: int) -> dict[int, ColumnGrid]:
+        """The column grids of a page width (kept while pages of that width ask)."""
+        now = time.monotonic()
+        grids = self._grids.get(columns)
+        if grids is None:
+            self._grids = {c: g for c, g in self._grids.items() if now - g[0] < GRID_IDLE_S}
+            rows = {fid: ring.y.shape[0] for fid, ring in self._rings.items()}
+            grids = (now, {fid: ColumnGrid(r, columns, self.window_s) for fid, r in rows.items()})
+        self._grids[columns] = (now, grids[1])
+        return grids[1]
 
     def chart_bytes(self, columns: int) -> bytes:
         """:meth:`snapshot` as little-endian bytes (a websocket binary message)."""
