@@ -9,7 +9,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
+pytestmark = pytest.mark.e2e  # the rig part runs real bench up nodes: with the serial stage
 
 
 def test_bench_xcp_quick_writes_valid_json(tmp_path: Path) -> None:
