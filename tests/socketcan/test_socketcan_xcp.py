@@ -117,8 +117,10 @@ def test_pyxcp_on_vcan0_reads_writes_and_measures(xcp_run: Run) -> None:
     assert run.extras["deadband_before"] == 0.0
     assert run.extras["deadband_after"] == float32(0.5)
     rows: list[tuple[int, list[float]]] = run.extras["rows"]  # type: ignore[assignment]
-    # 10 ms control steps for DAQ_S s: at least a fifth of them under emulation
-    assert len(rows) >= DAQ_S / 0.010 / 5, len(rows)
+    # Every control step fires the DAQ event and sends a DAMPER_CMD, so the capture says how
+    # many steps the controller made while the list ran; the emulated guest runs them at 11-100
+    # a second (44 in 4 s in one CI run), so a fixed count would judge the emulator, not XCP.
+    assert len(rows) >= DAQ_S * 5, len(rows)  # it ran at all, at 5 steps a second or more
     steps = [int(p[1]) for _, p in rows]
     assert steps == sorted(set(steps)), "DAQ samples out of order or repeated"
     gaps = sum(b - a - 1 for a, b in itertools.pairwise(steps))
@@ -131,3 +133,10 @@ def test_pyxcp_on_vcan0_reads_writes_and_measures(xcp_run: Run) -> None:
     responses = [f for f in frames if f.arbitration_id == DB.message("XCP_CTRL_RESPONSE").frame_id]
     assert requests and requests[0].data[:1] == b"\xff"  # CONNECT first
     assert len(responses) >= len(requests) + len(rows)  # every request answered, plus DAQ
+    # DAQ packets start with their ODT number (PID below 0xFC); the control steps in their span
+    daq = [f for f in responses if f.data[0] < 0xFC]
+    assert daq[-1].timestamp - daq[0].timestamp >= 0.9 * DAQ_S, "the DAQ list stopped early"
+    cmd_id = DB.message("DAMPER_CMD").frame_id
+    stepped = [f for f in frames if f.arbitration_id == cmd_id
+               and daq[0].timestamp <= f.timestamp <= daq[-1].timestamp]  # fmt: skip
+    assert len(daq) >= 0.9 * len(stepped), f"{len(daq)} DAQ packets for {len(stepped)} steps"
