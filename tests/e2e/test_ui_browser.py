@@ -148,6 +148,37 @@ def test_the_dashboard_in_chromium(bench_and_ui: str, bus_args: list[str], tmp_p
             answer.filter(has_text="acknowledged").wait_for(timeout=30_000)
             assert answer.inner_text() == "CTRL acknowledged minimax.lead_s=0.02"
 
+            # A fault from the page: the sending node applies it, and clears it after 1 s.
+            page.fill("#fault-spec", "corrupt:DAMPER_CMD:0.5+1s")
+            page.click("#fault-inject")
+            fault = page.locator("#fault-result")
+            fault.filter(has_text="applied").wait_for(timeout=30_000)
+            assert fault.inner_text().startswith("CTRL applied corrupt:DAMPER_CMD:0.5"), (
+                fault.inner_text()
+            )
+            assert "clearing it after 1 s" in fault.inner_text()
+            fault.filter(has_text="cleared").wait_for(timeout=30_000)
+
+            # A recording started and stopped on the page: a log file python-can reads back.
+            recording = tmp_path / "from-the-page.log"
+            page.fill("#record-path", str(recording))
+            page.click("#record-start")
+            record = page.locator("#record-result")
+            record.filter(has_text="recording to").wait_for(timeout=10_000)
+            page.locator("#recording-state").filter(has_text="recording").wait_for(timeout=10_000)
+            time.sleep(1.5)
+            page.click("#record-stop")
+            record.filter(has_text="recorded").wait_for(timeout=10_000)
+            written = int(record.inner_text().split()[1])
+            import can
+
+            frames = list(can.LogReader(str(recording)))
+            assert written == len(frames) > 1000, (written, len(frames))  # 2,000 frames/s
+            page.wait_for_function(  # the next health message (4 a second) shows it stopped
+                "!document.getElementById('recording-state').textContent.includes('recording')",
+                timeout=5_000,
+            )
+
             # A malformed message from the page: an error shown in the page's messages.
             page.evaluate("window.dashboard.sendRaw('{not json')")
             page.locator("#log li.error").first.wait_for(timeout=10_000)
