@@ -132,8 +132,8 @@ def test_bench_set_strategy_changes_the_damper_pattern(tmp_path: Path, bus_args:
     before = damper_states(frames, switched_at - 2.0, switched_at)
     after = damper_states(frames, acknowledged_at + 0.1, acknowledged_at + 2.1)
     assert len(before) > 500 and len(after) > 500
-    assert np.mean(before == 1) > 0.95  # SOFT
-    assert np.mean(after == 0) > 0.95  # HARD
+    assert np.mean(before == 1) > 0.95, np.unique(before, return_counts=True)  # SOFT
+    assert np.mean(after == 0) > 0.95, np.unique(after, return_counts=True)  # HARD
     ctrl_status = [
         decode(m) for m in frames if m.arbitration_id == DB.message("CTRL_STATUS").frame_id
     ]
