@@ -9,6 +9,13 @@
     mixed strategies, with the sensor noise seed shared (one stream) and per scenario
     (B streams), side by side with the scalar figure.
 
+(c) the full car (issue 12), printed beside the quarter car's figures of the same run:
+    ``bench.sim.full_car_loop.run_full_car_sil`` in simulated seconds per wall second (per-corner
+    skyhook and modal skyhook, the ISO 8608 class C road at 20 m/s), and
+    ``bench.sim.full_car_batch.run_full_car_sil_batch`` in vehicle-steps per second (one
+    vehicle-step = one 1 ms step of one four-corner car) for B in (100, 1000). Targets: 100x
+    real time scalar, 2.5 million vehicle-steps per second batch.
+
 Prints the figures and writes them as JSON (--json, default bench-results/sil.json).
 Usage: python scripts/bench_sil.py [--quick] [--json PATH]
 """
@@ -39,6 +46,9 @@ import numpy as np  # noqa: E402
 from bench.contract.dbc import load_database  # noqa: E402
 from bench.sim.batch import BatchScenario, run_sil_batch  # noqa: E402
 from bench.sim.config import SilConfig  # noqa: E402
+from bench.sim.full_car_batch import FullCarScenario, run_full_car_sil_batch  # noqa: E402
+from bench.sim.full_car_config import FullCarSilConfig  # noqa: E402
+from bench.sim.full_car_loop import run_full_car_sil  # noqa: E402
 from bench.sim.loop import run_sil  # noqa: E402
 from controller.strategies import STRATEGY_NAMES  # noqa: E402
 
@@ -46,6 +56,10 @@ SCALAR_TARGET_X = 200.0
 BATCH_TARGET_STEPS_PER_S = 10e6
 SCALAR_STRATEGIES = ("skyhook", "minimax", "passive_soft", "switching", "hybrid")
 BATCH_SIZES = (1, 100, 1000, 10000)
+FULL_SCALAR_TARGET_X = 100.0
+FULL_BATCH_TARGET_STEPS_PER_S = 2.5e6
+FULL_STRATEGIES = ("skyhook", "skyhook_modal")
+FULL_BATCH_SIZES = (100, 1000)
 
 
 def _timed(run: Callable[[], object], repeats: int) -> tuple[float, float]:
@@ -97,6 +111,39 @@ def _batch(
     n_steps = round(duration_s / config.plant_step_s)
     wall, cpu = _timed(lambda: run_sil_batch(config, scenarios), repeats)
     return size * n_steps / wall, size * n_steps / cpu
+
+
+def _full_car(duration_s: float, batch_s: float, repeats: int) -> dict[str, object]:
+    """The full car: x real time of the scalar loop per strategy, vehicle-steps per s of the
+    batch per size (mixed strategies, set-up included; best of ``repeats``)."""
+    db = load_database(vehicle="full")
+    config = FullCarSilConfig(duration_s=duration_s, settle_s=min(3.0, duration_s / 2))
+    run_full_car_sil(config, FULL_STRATEGIES[0], db)  # warm caches
+    scalar: dict[str, float] = {}
+    scalar_cpu: dict[str, float] = {}
+    for strategy in FULL_STRATEGIES:
+        wall, cpu = _timed(functools.partial(run_full_car_sil, config, strategy, db), repeats)
+        scalar[strategy] = (config.duration_s + config.settle_s) / wall
+        scalar_cpu[strategy] = (config.duration_s + config.settle_s) / cpu
+    bconfig = FullCarSilConfig(duration_s=batch_s, settle_s=0.0)
+    n_steps = round(batch_s / bconfig.plant_step_s)
+    batch: dict[str, float] = {}
+    batch_cpu: dict[str, float] = {}
+    for size in FULL_BATCH_SIZES:
+        cars = [FullCarScenario(FULL_STRATEGIES[i % len(FULL_STRATEGIES)]) for i in range(size)]
+        wall, cpu = _timed(functools.partial(run_full_car_sil_batch, bconfig, cars, db), repeats)
+        batch[str(size)] = size * n_steps / wall
+        batch_cpu[str(size)] = size * n_steps / cpu
+    return {
+        "road": config.road,
+        "duration_s": duration_s,
+        "settle_s": config.settle_s,
+        "batch_duration_s": batch_s,
+        "scalar_x_real_time": scalar,
+        "scalar_x_real_time_cpu": scalar_cpu,
+        "batch_vehicle_steps_per_s": batch,
+        "batch_vehicle_steps_per_cpu_s": batch_cpu,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -163,6 +210,20 @@ def main(argv: list[str] | None = None) -> int:
     print(f"scalar: {sky_x:.0f} x real time (target 200x)  [per CPU second: {sky_x_cpu:.0f}]")
     print(f"batch: {best:.3g} scenario-steps/s (target 10e6)  [per CPU second: {best_cpu:.3g}]")
 
+    full = _full_car(scalar_s, 2.0 if args.quick else 5.0, 1 if args.quick else 2)
+    full_x = full["scalar_x_real_time"]
+    full_b = full["batch_vehicle_steps_per_s"]
+    assert isinstance(full_x, dict) and isinstance(full_b, dict)
+    print(f"full car ({full['road']}), beside the quarter car of this run:")
+    for name, x in full_x.items():
+        print(f"  scalar {name:<14} {x:>7.1f} x real time ({x / sky_x:.2f} of the quarter car's "
+              f"skyhook; target {FULL_SCALAR_TARGET_X:g}x)")  # fmt: skip
+    quarter_b = {str(r["batch_size"]): float(r["shared_seed_steps_per_s"]) for r in rows}
+    for size, steps in full_b.items():
+        ratio = steps / quarter_b[size]
+        print(f"  batch B={size:<6} {steps:.3g} vehicle-steps/s ({ratio:.2f} of the quarter "
+              f"car's at that B; target {FULL_BATCH_TARGET_STEPS_PER_S:.2g})")  # fmt: skip
+
     result = {
         "machine": {
             "python": platform.python_version(),
@@ -177,7 +238,12 @@ def main(argv: list[str] | None = None) -> int:
         "scalar_steps_per_s": scalar_steps,
         "scalar_steps_per_cpu_s": scalar_steps_cpu,
         "batch": rows,
+        "full_car": full,
         "targets": {
+            "full_car_scalar_x_real_time": FULL_SCALAR_TARGET_X,
+            "full_car_batch_vehicle_steps_per_s": FULL_BATCH_TARGET_STEPS_PER_S,
+            "full_car_scalar_met": min(full_x.values()) >= FULL_SCALAR_TARGET_X,
+            "full_car_batch_met": max(full_b.values()) >= FULL_BATCH_TARGET_STEPS_PER_S,
             "scalar_x_real_time": SCALAR_TARGET_X,
             "batch_steps_per_s": BATCH_TARGET_STEPS_PER_S,
             "scalar_met": sky_x >= SCALAR_TARGET_X,
