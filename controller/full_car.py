@@ -44,7 +44,7 @@ from bench.contract.errors import ConfigError
 from bench.contract.signals import IdealState, SensorSample
 from controller import strategies as law
 from controller.batch import BatchController, BatchIdealState
-from controller.core import ControllerCore, ControllerParams
+from controller.core import PARAM_FIELDS, ControllerCore, ControllerParams, with_param
 from controller.estimators import BodyVelocityEstimator, RelativeVelocityEstimator
 from controller.strategies import STRATEGY_NAMES
 
@@ -210,6 +210,40 @@ class FullCarController:
         for e in self._body:
             e.reset()
         self.modal_velocity = (0.0, 0.0, 0.0)
+
+    def set_strategy(self, name: str) -> None:
+        """One law (of FULL_CAR_STRATEGIES) on all four corners from the next sample on;
+        ConfigError if unknown (nothing changed then). Estimator and law states are kept
+        (bumpless, as the quarter car's core)."""
+        if name not in FULL_CAR_STRATEGIES:
+            raise ConfigError(
+                f"unknown strategy {name!r}; choose from {', '.join(FULL_CAR_STRATEGIES)}"
+            )
+        for core in self.cores:
+            core.set_strategy("skyhook" if name == MODAL_SKYHOOK else name)
+        self.params = replace(self.params, strategy=name, corner_strategies=None)
+        self._modal = list(range(4)) if name == MODAL_SKYHOOK else []
+
+    def set_param(self, name: str, value: float) -> None:
+        """A runtime parameter (controller.core.PARAM_FIELDS) on every corner's core and, for
+        the dead band and the body high-pass, on the modal skyhook too; ConfigError on an
+        unknown name or a bad value (nothing changed then)."""
+        base = with_param(self.params.base, name, value)
+        for core in self.cores:  # each keeps its own static load; base checked the value
+            core.set_param(name, value)
+        self.params = replace(self.params, base=base)
+        self._deadband = base.skyhook.deadband_mps
+        for e in self._body:
+            if e.highpass_hz != base.estimator.body_highpass_hz:
+                e.set_cutoff(base.estimator.body_highpass_hz)
+
+    def get_param(self, name: str) -> float:
+        """The present value of a runtime parameter; ConfigError on an unknown name."""
+        try:
+            section, field_name = PARAM_FIELDS[name]
+        except (KeyError, TypeError):
+            raise ConfigError(f"unknown controller parameter {name!r}") from None
+        return float(getattr(getattr(self.params.base, section), field_name))
 
     def step(self, measured: Sequence[float], ideal: FullCarIdeal | None = None) -> list[float]:
         """One sample of the 15 sensors (SI units, channel order); the four duties (%)."""

@@ -11,8 +11,9 @@ are the quarter car's; what differs is the vehicle:
 * the calibration (geometry, static loads) is the default car's, as `bench sil --vehicle full`
   has it, so a lockstep run equals the SIL run bit for bit.
 
-Not there yet for the full car: WHEEL_LOAD_REQUEST4, runtime parameters and strategy changes
-(acknowledged as bad values), XCP.
+Runtime parameters (`bench set`, the controller's PARAM_FIELDS) apply to every corner alike;
+a strategy change sets one law on all four corners. Not there yet for the full car:
+WHEEL_LOAD_REQUEST4, XCP.
 """
 
 from __future__ import annotations
@@ -138,10 +139,13 @@ class FullCarControllerNode(ControllerNode):
         )
 
     def apply_strategy(self, name: str) -> None:
-        raise ConfigError("the full car's controller takes no strategy change yet")
+        """BENCH_CTRL SET_STRATEGY: one law on all four corners (a four-law --strategy ends)."""
+        self.car.set_strategy(name)
+        self.strategies = (name,) * 4
+        self.strategy_id = self.db.strategy_ids[name]
 
     def apply_param(self, name: str, value: float) -> None:
-        raise ConfigError(f"the full car's controller takes no runtime parameter ({name}) yet")
+        self.car.set_param(name, value)
 
     def get_param(self, name: str) -> float:
-        raise ConfigError(f"the full car's controller takes no runtime parameter ({name}) yet")
+        return self.car.get_param(name)

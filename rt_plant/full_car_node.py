@@ -12,8 +12,9 @@ lockstep, turnaround and status are the quarter car's, unchanged; what differs i
 The road and the sensors are sampled as `bench sil --vehicle full` does (bench.sim.full_car_loop:
 the half-step grid t = i h / 2, the same sensor bank, the DBC's quantization on the bus), so a
 lockstep run equals the SIL run bit for bit. --trace writes the plant state (14 floats) and the
-four currents of every step. Not there yet for the full car: --publish-truth, an FMU plant, the
-road.* runtime parameters (refused in one line or acknowledged as a bad value).
+four currents of every step. The road.* runtime parameters apply to every wheel's road that is
+not flat (WheelRoads.with_param; a road that does not take one, an ISO 8608 road's amplitude,
+is acknowledged as a bad value). Not there yet for the full car: --publish-truth, an FMU plant.
 """
 
 from __future__ import annotations
@@ -114,10 +115,11 @@ class FullCarPlantNode(PlantNode):
         self.accept_state(echo, now_ns)
 
     def apply_param(self, name: str, value: float) -> None:
-        raise ConfigError(f"the full car's roads take no runtime parameter ({name}) yet")
+        roads = self.roads.with_param(name, value, at_s=self.step_count * self.step_s)
+        self.road = cast(Any, roads)  # the base class types it as one road
 
     def get_param(self, name: str) -> float:
-        raise ConfigError(f"the full car's roads take no runtime parameter ({name}) yet")
+        return self.roads.param(name)
 
     # -- one step -------------------------------------------------------------------------
 

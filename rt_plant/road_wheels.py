@@ -141,6 +141,28 @@ class WheelRoads:
         pairs = [road.samples(t - delay) for road, delay in self._pairs]
         return np.stack([z for z, _ in pairs]), np.stack([v for _, v in pairs])
 
+    def with_param(self, name: str, value: float, at_s: float | None = None) -> WheelRoads:
+        """A copy with run-time parameter ``name`` set on every wheel's road that is not flat
+        (a road shared by wheels, as the rear following the front, stays shared, so the rear
+        meets the change a wheelbase later); ConfigError, nothing changed, where a road of
+        them does not take it or no wheel has a road."""
+        changed: dict[int, Road] = {}
+        for road in self.roads:
+            if not isinstance(road, FlatRoad) and id(road) not in changed:
+                changed[id(road)] = road.with_param(name, value, at_s)
+        if not changed:
+            raise ConfigError(f"flat road: run-time parameter {name!r} is not supported")
+        roads = tuple(changed.get(id(r), r) for r in self.roads)
+        return WheelRoads(roads, self.delays_s)  # type: ignore[arg-type]
+
+    def param(self, name: str) -> float:
+        """The value of run-time parameter ``name`` on the first wheel road that is not flat;
+        ConfigError where it does not apply."""
+        for road in self.roads:
+            if not isinstance(road, FlatRoad):
+                return road.param(name)
+        raise ConfigError(f"flat road: run-time parameter {name!r} is not supported")
+
     @property
     def end_s(self) -> float | None:
         """When every wheel's excitation is over (None: never)."""

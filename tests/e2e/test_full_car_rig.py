@@ -1,12 +1,15 @@
 """`bench up --vehicle full`: the three node processes with the full car over the CAN FD frames of
 dbc/full_car_fd.dbc on udp_multicast: every cyclic message at its DBC rate, the measured bus
 load against `bench dbc`'s FD-aware computation, E2E on the FD frames, lockstep equal to
-`bench sil --vehicle full` bit for bit, a classic-only interface refused."""
+`bench sil --vehicle full` bit for bit, a classic-only interface refused, strategy and runtime
+parameters changed with `bench set` while it runs."""
 
 from __future__ import annotations
 
 import json
 import re
+import signal
+import time
 from pathlib import Path
 
 import can
@@ -18,7 +21,7 @@ from bench.contract.dbc import FULL_CAR_DBC_PATHS, load_database
 from bench.contract.e2e import crc_ok
 from bench.sim.full_car_config import FullCarSilConfig
 from bench.sim.full_car_loop import run_full_car_sil
-from tests.e2e.conftest import one_line_error, run_bench
+from tests.e2e.conftest import one_line_error, run_bench, start_bench, wait_until_up
 
 pytestmark = pytest.mark.e2e
 DB = load_database(vehicle="full")
@@ -181,3 +184,81 @@ def test_the_classic_profile_runs_on_classic_frames(tmp_path: Path, bus_args: li
     ids = {m.frame_id for m in classic.db.messages}
     frames = [f for f in can.LogReader(str(log)) if f.arbitration_id in ids]
     assert frames and not any(f.is_fd for f in frames)
+
+
+def _window(frames: list[can.Message], name: str, t_from: float, t_to: float) -> list[dict]:
+    frame_id = DB.message(name).frame_id
+    return [
+        DB.db.decode_message(frame_id, f.data)
+        for f in frames
+        if f.arbitration_id == frame_id and t_from <= f.timestamp < t_to
+    ]
+
+
+def test_bench_set_changes_strategy_road_and_ecu_of_the_full_car(
+    tmp_path: Path, bus_args: list[str]
+) -> None:
+    """passive_soft, then `bench set strategy passive_hard`: all four channels go HARD; the
+    road's amplitude doubled: the spring travels, a linear system's with the dampers fixed,
+    double; a controller and an ECU parameter read back as set; skyhook_modal in the command."""
+    log = tmp_path / "run.log"
+    fd = ["--dbc", "dbc/full_car_fd.dbc"]
+    bench = start_bench(
+        ["up", "--vehicle", "full", "--duration", "60", "--quiet", "--strategy", "passive_soft",
+         "--record", str(log), "--log-dir", str(tmp_path), *bus_args],
+        tmp_path / "up.out",
+    )  # fmt: skip
+    try:
+        wait_until_up(bus_args)
+        time.sleep(3.0)
+        steps = [
+            ("strategy", "passive_hard", "CTRL acknowledged strategy=passive_hard"),
+            ("road.amplitude_m", "0.02", "PLANT acknowledged road.amplitude_m=0.02"),
+            ("skyhook.deadband_mps", "0.05", "CTRL acknowledged skyhook.deadband_mps=0.05"),
+            ("ecu.lag_tau_s", "0.012", "ECU acknowledged ecu.lag_tau_s=0.012"),
+        ]
+        at: dict[str, float] = {}
+        for name, value, answer in steps:
+            result = run_bench(["set", name, value, *fd, *bus_args], timeout_s=30)
+            assert result.returncode == 0 and answer in result.stdout, result.stderr
+            at[name] = time.time()
+            if name == "strategy":
+                time.sleep(4.0)  # the body settles on hard dampers before the road changes
+        got = run_bench(
+            ["get", "road.amplitude_m", "skyhook.deadband_mps", "ecu.lag_tau_s", *fd, *bus_args],
+            timeout_s=30,
+        )
+        assert got.returncode == 0, got.stderr
+        for text in ("road.amplitude_m = 0.02", "skyhook.deadband_mps = 0.05",
+                     "ecu.lag_tau_s = 0.012"):  # fmt: skip
+            assert text in got.stdout, got.stdout
+        time.sleep(4.0)
+        modal = run_bench(["set", "strategy", "skyhook_modal", *fd, *bus_args], timeout_s=30)
+        assert modal.returncode == 0, modal.stderr
+        at["modal"] = time.time()
+        time.sleep(1.5)
+        bench.send_signal(signal.SIGINT)
+        assert bench.wait(timeout=60) == 0, (tmp_path / "up.out").read_text()
+    finally:
+        if bench.poll() is None:
+            bench.kill()
+    frames = list(can.LogReader(str(log)))
+    t_hard = at["strategy"]
+    soft = _window(frames, "DAMPER_STATE4", t_hard - 2.0, t_hard - 0.5)
+    hard = _window(frames, "DAMPER_STATE4", t_hard + 0.2, at["ecu.lag_tau_s"] + 4.0)
+    assert len(soft) > 500 and len(hard) > 1000
+    for corner in ("FL", "FR", "RL", "RR"):
+        assert np.mean([s[f"DamperState{corner}"] == "SOFT" for s in soft]) > 0.95, corner
+        assert np.mean([s[f"DamperState{corner}"] == "HARD" for s in hard]) > 0.95, corner
+    # The road: 2.5 s before the change (hard for over a second by then) against 2.5 s from
+    # 1.5 s after it, when the step in amplitude has died out
+    t_road = at["road.amplitude_m"]
+    before = _window(frames, "SENS_CAR", t_road - 2.6, t_road - 0.1)
+    after = _window(frames, "SENS_CAR", t_road + 1.5, t_road + 4.0)
+    assert len(before) > 1000 and len(after) > 1000
+    for corner in ("FL", "RR"):
+        rms = [float(np.std([s[f"SpringTravel{corner}"] for s in w])) for w in (before, after)]
+        assert rms[1] / rms[0] == pytest.approx(2.0, rel=0.15), (corner, rms)
+    commands = _window(frames, "DAMPER_CMD4", at["modal"] + 0.2, at["modal"] + 1.2)
+    assert len(commands) > 200
+    assert {str(c["Strategy"]) for c in commands} == {"skyhook_modal"}

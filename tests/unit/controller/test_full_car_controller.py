@@ -9,7 +9,7 @@ import pytest
 from bench.contract.errors import ConfigError
 from bench.contract.signals import IdealState
 from controller.batch import BatchIdealState
-from controller.core import ControllerParams
+from controller.core import ControllerParams, with_param
 from controller.full_car import (
     MODAL_SKYHOOK,
     BatchFullCarController,
@@ -100,3 +100,68 @@ def test_batch_equals_scalar_controllers_bit_for_bit(ideal_state: bool) -> None:
 def test_unknown_strategy_is_refused() -> None:
     with pytest.raises(ConfigError, match="unknown strategy"):
         FullCarControllerParams(strategy="flyhook")
+
+
+def _ideal_samples(n: int, seed: int) -> list[FullCarIdeal]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        v = rng.normal(0.0, 0.2, size=(4, 3))
+        states = [IdealState(a, a - b, b, 0.0, 4000.0 + 500 * c) for a, b, c in v]
+        out.append(FullCarIdeal(states, tuple(float(x) for x in rng.normal(0.0, 0.1, 3))))
+    return out
+
+
+def test_a_strategy_change_puts_one_law_on_all_four_corners() -> None:
+    ideal = ControllerParams(ideal_state=True)
+    samples = _ideal_samples(60, seed=3)
+    changed = FullCarController(
+        FullCarControllerParams(base=ideal, corner_strategies=("minimax",) * 2 + ("skyhook",) * 2)
+    )
+    modal = FullCarController(FullCarControllerParams(base=ideal, strategy=MODAL_SKYHOOK))
+    for one in samples[:20]:
+        changed.step([0.0] * 15, one)
+        modal.step([0.0] * 15, one)
+    changed.set_strategy(MODAL_SKYHOOK)
+    assert changed.params.strategies == (MODAL_SKYHOOK,) * 4
+    for one in samples[20:]:  # the modal law keeps no state of its own: equal from here on
+        assert changed.step([0.0] * 15, one) == modal.step([0.0] * 15, one)
+    changed.set_strategy("passive_soft")
+    assert changed.step([0.0] * 15, samples[0]) == [100.0] * 4
+    with pytest.raises(ConfigError, match="unknown strategy"):
+        changed.set_strategy("flyhook")
+    assert changed.params.strategies == ("passive_soft",) * 4
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [("skyhook.deadband_mps", 0.15), ("estimator.body_highpass_hz", 0.6), ("minimax.lead_s", 0.02)],
+)
+@pytest.mark.parametrize("strategy", [MODAL_SKYHOOK, "skyhook", "minimax"])
+def test_a_runtime_parameter_equals_a_controller_built_with_it(
+    strategy: str, name: str, value: float
+) -> None:
+    """Set before the first sample, the change reaches every corner core and the modal law's
+    own estimators: the run equals one of a controller calibrated with that value."""
+    set_later = FullCarController(FullCarControllerParams(strategy=strategy))
+    set_later.set_param(name, value)
+    calibrated = with_param(ControllerParams(), name, value)
+    built = FullCarController(FullCarControllerParams(base=calibrated, strategy=strategy))
+    assert set_later.get_param(name) == pytest.approx(value)
+    rng = np.random.default_rng(7)
+    for _ in range(400):
+        measured = list(rng.normal(0.0, 1.0, 15))
+        measured[11:] = [4400.0 + 300.0 * x for x in measured[11:]]
+        assert set_later.step(measured) == built.step(measured)
+
+
+def test_a_bad_runtime_parameter_changes_nothing() -> None:
+    ctrl = FullCarController(FullCarControllerParams(strategy=MODAL_SKYHOOK))
+    with pytest.raises(ConfigError):
+        ctrl.set_param("skyhook.deadband_mps", -1.0)
+    with pytest.raises(ConfigError, match="unknown controller parameter"):
+        ctrl.set_param("ecu.lag_tau_s", 0.01)
+    with pytest.raises(ConfigError, match="unknown controller parameter"):
+        ctrl.get_param("road.amplitude_m")
+    assert ctrl.get_param("skyhook.deadband_mps") == 0.0
+    assert all(c.params.skyhook.deadband_mps == 0.0 for c in ctrl.cores)

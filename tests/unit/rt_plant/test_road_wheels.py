@@ -129,3 +129,26 @@ def test_spec_errors_are_one_line(spec: str, match: str) -> None:
 def test_wheel_roads_need_four() -> None:
     with pytest.raises(ConfigError):
         WheelRoads((FlatRoad(),) * 3)  # type: ignore[arg-type]
+
+
+def test_a_runtime_parameter_changes_every_wheel_road_that_is_not_flat() -> None:
+    roads = make_wheel_roads("sine:amp=0.01,freq=1.3,speed=15", L)
+    louder = roads.with_param("road.amplitude_m", 0.02, at_s=1.0)
+    assert louder.param("road.amplitude_m") == 0.02 and roads.param("road.amplitude_m") == 0.01
+    assert len({id(r) for r in louder.roads}) == 1  # still one road, the rear a wheelbase late
+    assert louder.delays_s == roads.delays_s
+    t = 3.0
+    assert louder.sample(t)[0] == [2 * z for z in roads.sample(t)[0]]
+    one_side = make_wheel_roads("sine:amp=0.01,freq=1.3,side=left", L).with_param(
+        "road.frequency_hz", 2.0, at_s=0.0
+    )
+    assert one_side.param("road.frequency_hz") == 2.0
+    assert isinstance(one_side.roads[1], FlatRoad) and isinstance(one_side.roads[3], FlatRoad)
+
+
+def test_a_runtime_parameter_a_road_does_not_take_is_refused_and_changes_nothing() -> None:
+    iso = make_wheel_roads("iso:class=C,speed=20", L)
+    with pytest.raises(ConfigError, match="not supported"):
+        iso.with_param("road.frequency_hz", 2.0)
+    with pytest.raises(ConfigError, match="not supported"):
+        WheelRoads((FlatRoad(),) * 4).param("road.amplitude_m")
