@@ -301,7 +301,7 @@ class _Session:
                 with contextlib.suppress(BenchError):
                     self._pump(0.02, with_campaign=False)
 
-            stop_all(self.nodes, options.stop_timeout_s, _while_stopping)
+            stop_all(self.nodes, options.stop_timeout_s, _while_stopping, self.say)
             # The nodes are gone: what still waits in the socket is the end of the run (their
             # last frames and status pages). Take it all, at most FINAL_DRAIN_S, before the
             # recording closes (the pump's budget left it behind, so recordings lacked up to a

@@ -99,6 +99,11 @@ class NodeProcess:
         return self.exit_code
 
     @property
+    def pid(self) -> int | None:
+        """The process id of the present run (None before the start)."""
+        return None if self.process is None else self.process.pid
+
+    @property
     def alive(self) -> bool:
         return self.process is not None and self.poll() is None
 
@@ -175,19 +180,33 @@ def node_argv(name: str, bus_argv: list[str], options: list[str]) -> list[str]:
     return [sys.executable, "-m", MODULE_OF_NODE[name], *bus_argv, *options]
 
 
+KILL_WAIT_S = 5.0
+"""How long stop_all waits for a node to end after its SIGKILL before it gives up on it."""
+
+
 def stop_all(
     nodes: list[NodeProcess],
     stop_timeout_s: float = 3.0,
     while_waiting: Callable[[], None] | None = None,
+    note: Callable[[str], None] | None = None,
 ) -> None:
     """SIGINT every live node, then SIGTERM, then SIGKILL, each after stop_timeout_s.
-    while_waiting runs between checks (bench up keeps reading the bus there)."""
+    while_waiting runs between checks (bench up keeps reading the bus there). ``note`` gets a
+    line for every node that needed more than SIGINT, and for one still not ended
+    KILL_WAIT_S after its SIGKILL (counted as failed; never an exception)."""
+    signals_ = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
     for node in nodes:
         node.resume()
-    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+    for k, signum in enumerate(signals_):
         live = [n for n in nodes if n.alive]
         if not live:
             return
+        if k > 0 and note is not None:
+            for n in live:
+                note(
+                    f"{n.name} (pid {n.pid}) still running {stop_timeout_s:g} s after "
+                    f"{signals_[k - 1].name}: sending {signum.name}"
+                )
         for n in live:
             n.send_signal(signum)
         deadline = time.monotonic() + stop_timeout_s
@@ -197,9 +216,16 @@ def stop_all(
             else:
                 time.sleep(0.02)
     for n in nodes:
-        if n.process is not None:
-            n.process.wait(timeout=5)
-            n.poll()
+        if n.process is None:
+            continue
+        try:
+            n.process.wait(timeout=KILL_WAIT_S)
+        except subprocess.TimeoutExpired:
+            n.failures += 1
+            if note is not None:
+                note(f"{n.name} (pid {n.pid}) has not ended {KILL_WAIT_S:g} s after SIGKILL")
+            continue
+        n.poll()
 
 
 def child_env() -> dict[str, str]:

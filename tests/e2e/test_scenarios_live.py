@@ -125,7 +125,7 @@ def test_params_save_load_round_trip_is_recorded(tmp_path: Path, bus_args: list[
         result = run_bench(["params", "load", str(bad), *bus_args], timeout_s=30)
         assert result.returncode == 2 and "line 2: unknown parameter" in result.stderr
         bench.send_signal(signal.SIGINT)
-        assert bench.wait(timeout=60) == 0
+        assert bench.wait(timeout=60) == 0, (tmp_path / "up.out").read_text()
     finally:
         if bench.poll() is None:
             bench.kill()

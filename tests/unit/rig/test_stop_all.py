@@ -1,0 +1,66 @@
+"""Stopping the nodes of `bench up` (bench.rig.supervisor.stop_all) with real child processes:
+a node that ends on SIGINT needs nothing more, one that ignores SIGINT and SIGTERM is escalated
+to SIGKILL with a line for each step, and one that is not reaped after its SIGKILL is a line
+and a failed node, never an exception out of bench up's stop."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from bench.rig import supervisor
+from bench.rig.supervisor import NodeProcess, stop_all
+
+IGNORES_STOP = (
+    "import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+    "signal.signal(signal.SIGTERM, signal.SIG_IGN); print('ready', flush=True); time.sleep(60)"
+)
+ENDS_ON_SIGINT = "import time; print('ready', flush=True); time.sleep(60)"
+
+
+def _node(tmp_path: Path, name: str, code: str) -> NodeProcess:
+    node = NodeProcess(name, [sys.executable, "-c", code], tmp_path / f"{name}.log")
+    node.start()
+    deadline = time.monotonic() + 20
+    while "ready" not in node.log_path.read_text() and time.monotonic() < deadline:
+        time.sleep(0.02)  # its handlers are installed
+    return node
+
+
+def test_sigint_is_enough_for_a_node_that_stops_and_the_rest_are_escalated(
+    tmp_path: Path,
+) -> None:
+    good = _node(tmp_path, "ECU", ENDS_ON_SIGINT)
+    stubborn = _node(tmp_path, "CTRL", IGNORES_STOP)
+    notes: list[str] = []
+    stop_all([good, stubborn], stop_timeout_s=0.3, note=notes.append)
+    assert not good.alive and not stubborn.alive
+    assert good.exit_code != 0 and stubborn.exit_code == -9  # KeyboardInterrupt; SIGKILL
+    assert notes == [
+        f"CTRL (pid {stubborn.pid}) still running 0.3 s after SIGINT: sending SIGTERM",
+        f"CTRL (pid {stubborn.pid}) still running 0.3 s after SIGTERM: sending SIGKILL",
+    ]
+
+
+def test_a_node_not_reaped_after_sigkill_is_a_line_and_a_failure(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    node = _node(tmp_path, "PLANT", IGNORES_STOP)
+    assert node.process is not None
+    real_wait = node.process.wait
+
+    def stuck(timeout: float | None = None) -> int:
+        raise subprocess.TimeoutExpired(node.argv, timeout or 0.0)
+
+    monkeypatch.setattr(node.process, "wait", stuck)
+    monkeypatch.setattr(supervisor, "KILL_WAIT_S", 0.1)
+    notes: list[str] = []
+    stop_all([node], stop_timeout_s=0.2, note=notes.append)  # no exception
+    assert notes[-1] == f"PLANT (pid {node.pid}) has not ended 0.1 s after SIGKILL"
+    assert node.failed
+    monkeypatch.undo()
+    assert real_wait(timeout=10) == -9
