@@ -37,12 +37,13 @@ def test_sigint_is_enough_for_a_node_that_stops_and_the_rest_are_escalated(
     good = _node(tmp_path, "ECU", ENDS_ON_SIGINT)
     stubborn = _node(tmp_path, "CTRL", IGNORES_STOP)
     notes: list[str] = []
-    stop_all([good, stubborn], stop_timeout_s=0.3, note=notes.append)
+    stop_all([good, stubborn], stop_timeout_s=2.0, note=notes.append)  # 0.3 s: too short
+    # for the good one's exit beside a loaded test stage (seen in CI)
     assert not good.alive and not stubborn.alive
     assert good.exit_code != 0 and stubborn.exit_code == -9  # KeyboardInterrupt; SIGKILL
     assert notes == [
-        f"CTRL (pid {stubborn.pid}) still running 0.3 s after SIGINT: sending SIGTERM",
-        f"CTRL (pid {stubborn.pid}) still running 0.3 s after SIGTERM: sending SIGKILL",
+        f"CTRL (pid {stubborn.pid}) still running 2 s after SIGINT: sending SIGTERM",
+        f"CTRL (pid {stubborn.pid}) still running 2 s after SIGTERM: sending SIGKILL",
     ]
 
 
