@@ -245,8 +245,16 @@ class FullCarController:
             raise ConfigError(f"unknown controller parameter {name!r}") from None
         return float(getattr(getattr(self.params.base, section), field_name))
 
-    def step(self, measured: Sequence[float], ideal: FullCarIdeal | None = None) -> list[float]:
-        """One sample of the 15 sensors (SI units, channel order); the four duties (%)."""
+    def step(
+        self,
+        measured: Sequence[float],
+        ideal: FullCarIdeal | None = None,
+        external_requests: Sequence[int] | None = None,
+    ) -> list[float]:
+        """One sample of the 15 sensors (SI units, channel order); the four duties (%).
+        ``external_requests``: per corner (FL, FR, RL, RR) a wheel-load request from CAN
+        (WHEEL_LOAD_REQUEST4: +1 raise, -1 lower, 0 none) that overrides that corner's own
+        MiniMax request, as the quarter car's core takes one."""
         a0, a1, a2 = measured[0], measured[1], measured[2]
         duties = []
         for i in range(4):
@@ -255,7 +263,11 @@ class FullCarController:
             acc += m[1] * a1
             acc += m[2] * a2
             sample = SensorSample(acc, measured[3 + i], measured[11 + i], measured[7 + i])
-            duties.append(self._steps[i](sample, None if ideal is None else ideal.corners[i]))
+            one = None if ideal is None else ideal.corners[i]
+            if external_requests is None:
+                duties.append(self._steps[i](sample, one))
+            else:
+                duties.append(self._steps[i](sample, one, external_requests[i]))
         if ideal is not None:
             self.modal_velocity = ideal.modal_velocity
         else:

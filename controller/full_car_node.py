@@ -12,8 +12,10 @@ are the quarter car's; what differs is the vehicle:
   has it, so a lockstep run equals the SIL run bit for bit.
 
 Runtime parameters (`bench set`, the controller's PARAM_FIELDS) apply to every corner alike;
-a strategy change sets one law on all four corners. Not there yet for the full car:
-WHEEL_LOAD_REQUEST4, XCP.
+a strategy change sets one law on all four corners. WHEEL_LOAD_REQUEST4 sets each corner's
+external MiniMax request (0 = none) and lapses, all four, after 10 of its cycle times without
+a frame, as the quarter car's WHEEL_LOAD_REQUEST. --trace adds the request each corner's law
+used. Not there yet for the full car: XCP.
 """
 
 from __future__ import annotations
@@ -26,20 +28,23 @@ import can
 from bench.contract import signals
 from bench.contract.codec import FrameCodec
 from bench.contract.dbc import BenchDatabase
-from bench.contract.e2e import SampleIndex
+from bench.contract.e2e import E2EState, SampleIndex
 from bench.contract.errors import ConfigError
 from bench.contract.frame_group import FrameGroup
 from bench.contract.plausibility import PlausibilityCheck
 from controller.core import ControllerParams
 from controller.full_car import FULL_CAR_STRATEGIES, FullCarController, FullCarControllerParams
-from controller.node import ControllerNode
+from controller.node import REQUEST_LAPSE_CYCLES, ControllerNode
 
 DUTY_SIGNALS = tuple(f"PwmDuty{c}" for c in signals.FULL_CAR_CORNERS)
+REQUEST_SIGNALS = tuple(f"Request{c}" for c in signals.FULL_CAR_CORNERS)
 TRACE_HEADER = (
     "step,counter,rx_ns,"
     + ",".join(s.lower() for s in signals.FULL_CAR_SENSOR_SIGNALS)
     + ","
     + ",".join(f"duty_{c.lower()}_pct" for c in signals.FULL_CAR_CORNERS)
+    + ","
+    + ",".join(f"request_{c.lower()}" for c in signals.FULL_CAR_CORNERS)
     + "\n"
 )
 
@@ -99,6 +104,15 @@ class FullCarControllerNode(ControllerNode):
             self.handlers[frame_id] = self._on_sensor_frame
         self._sensor_checks = tuple(self.checkers[i] for i in self.sensor_frames.frame_ids)
         self._request_check = None
+        self.requests = [0, 0, 0, 0]
+        """The external wheel-load request of each corner (WHEEL_LOAD_REQUEST4; 0: none)."""
+        if signals.WHEEL_LOAD_REQUEST4 in {m.name for m in db.db.messages}:
+            self.request_codec = FrameCodec(db, signals.WHEEL_LOAD_REQUEST4)
+            self.handlers[self.request_codec.frame_id] = self._on_request4
+            self._request_check = self.checkers[self.request_codec.frame_id]
+            self._request_lapse_ns = round(
+                REQUEST_LAPSE_CYCLES * db.cycle_time_s(signals.WHEEL_LOAD_REQUEST4) * 1e9
+            )
         self._last_sample = None
         self.duties = [0.0, 0.0, 0.0, 0.0]
 
@@ -112,8 +126,25 @@ class FullCarControllerNode(ControllerNode):
             measured = [sample[name] for name in signals.FULL_CAR_SENSOR_SIGNALS]
             self.sample_complete(int(sample["Counter"]), measured, now_ns)
 
+    def _on_request4(self, msg: can.Message, now_ns: int) -> None:
+        """WHEEL_LOAD_REQUEST4: the four corners' requests, as the quarter car's one (a frame
+        with a value outside -1/0/+1 is counted as bad and changes nothing)."""
+        if self.check_e2e(msg, now_ns) is not E2EState.OK:
+            return
+        values = self.request_codec.decode(msg)
+        requests = None if values is None else [int(values[n]) for n in REQUEST_SIGNALS]
+        if requests is None or any(r not in (-1, 0, 1) for r in requests):
+            self.count_bad()
+            return
+        self.requests = requests
+        self.external_request = requests[0]
+        self._request_deadline_ns = now_ns + self._request_lapse_ns
+
     def control(self, counter: int, sample: Any, rx_ns: int) -> dict[str, float]:
-        duties = self.car.step(sample)
+        if any(self.requests) and rx_ns > self._request_deadline_ns:
+            self.requests = [0, 0, 0, 0]  # lapsed: no frame for 10 of its cycles
+            self.external_request = 0
+        duties = self.car.step(sample, None, self.requests)
         self.duties = duties
         self.duty_pct = duties[0]
         return {
@@ -135,6 +166,8 @@ class FullCarControllerNode(ControllerNode):
             + ",".join(repr(v) for v in sample)
             + ","
             + ",".join(repr(d) for d in self.duties)
+            + ","
+            + ",".join(repr(c.request) for c in self.car.cores)
             + "\n"
         )
 

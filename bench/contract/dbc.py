@@ -179,6 +179,8 @@ class BenchDatabase:
             message = self.signal_message(signal_name)
             if message not in names:
                 names.append(message)
+        present = {m.name for m in self.db.messages}
+        names.extend(n for n in signals.FULL_CAR_OPTIONAL_RECEIVED.get(node, ()) if n in present)
         return tuple(names)
 
     @property

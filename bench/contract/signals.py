@@ -159,6 +159,10 @@ FULL_CAR_RECEIVED_SIGNALS: dict[str, tuple[str, ...]] = {
 }
 """The full car's RECEIVED_CYCLIC, by signal: each node reads (with an E2E receive check) the
 frames of its profile that carry these."""
+WHEEL_LOAD_REQUEST4 = "WHEEL_LOAD_REQUEST4"
+FULL_CAR_OPTIONAL_RECEIVED: dict[str, tuple[str, ...]] = {"CTRL": (WHEEL_LOAD_REQUEST4,)}
+"""On-demand frames a full-car node reads with an E2E receive check where its DBC has them
+(the controller: the external wheel-load request per corner)."""
 
 
 class DamperState(IntEnum):

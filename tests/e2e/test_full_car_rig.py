@@ -57,6 +57,9 @@ def test_full_car_runs_on_fd_frames_at_the_dbc_rates_and_load(
         totals = json.loads((tmp_path / f"{node}-totals.json").read_text())
         assert totals["steps"] > 0, (node, totals)
         for name, counts in totals["e2e"].items():  # E2E on the FD frames, none bad
+            if DB.is_optional(name):  # WHEEL_LOAD_REQUEST4: nobody sent one
+                assert counts["ok"] == 0, (node, name, counts)
+                continue
             assert counts["ok"] > 1000, (node, name, counts)
             assert counts["crc_errors"] == counts["wrong_sequence"] == 0, (node, name, counts)
     frames = list(can.LogReader(str(log)))
@@ -165,13 +168,16 @@ def test_the_classic_profile_runs_on_classic_frames(tmp_path: Path, bus_args: li
     assert result.returncode == 0, result.stderr + result.stdout
     expected = {
         "plant": {"DAMPER_STATE_F", "DAMPER_STATE_R"},
-        "ctrl": {"SENS_BODY", "SENS_FL", "SENS_FR", "SENS_RL", "SENS_RR"},
+        "ctrl": {"SENS_BODY", "SENS_FL", "SENS_FR", "SENS_RL", "SENS_RR", "WHEEL_LOAD_REQUEST4"},
         "ecu": {"DAMPER_CMD4"},
     }
     for node, names in expected.items():
         totals = json.loads((tmp_path / f"{node}-totals.json").read_text())
         assert set(totals["e2e"]) == names, (node, totals["e2e"])
         for name, counts in totals["e2e"].items():
+            if classic.is_optional(name):  # the on-demand request: nobody sent one
+                assert counts["ok"] == 0, (node, name, counts)
+                continue
             # 3 s of the 4 ms loop is 750 samples; measured 692-695 on a loaded machine
             assert counts["ok"] > 300, (node, name, counts)
             assert counts["crc_errors"] == counts["wrong_sequence"] == 0, (node, name, counts)

@@ -165,3 +165,23 @@ def test_a_bad_runtime_parameter_changes_nothing() -> None:
         ctrl.get_param("road.amplitude_m")
     assert ctrl.get_param("skyhook.deadband_mps") == 0.0
     assert all(c.params.skyhook.deadband_mps == 0.0 for c in ctrl.cores)
+
+
+def test_an_external_request_overrides_its_own_corner_only() -> None:
+    """WHEEL_LOAD_REQUEST4 per corner: RR raised, FL lowered, FR and RL left to MiniMax; each
+    corner equals a quarter-car core given the same request."""
+    ctrl = FullCarController(FullCarControllerParams(strategy="minimax"))
+    alone = FullCarController(FullCarControllerParams(strategy="minimax"))
+    rng = np.random.default_rng(11)
+    requests = [-1, 0, 0, 1]
+    seen = set()
+    for _ in range(300):
+        measured = list(rng.normal(0.0, 1.0, 15))
+        measured[11:] = [4400.0 + 900.0 * x for x in measured[11:]]
+        ctrl.step(measured, None, requests)
+        alone.step(measured)
+        assert ctrl.cores[0].request == -1.0 and ctrl.cores[3].request == 1.0
+        for i in (1, 2):  # their own request, as without any external one
+            assert ctrl.cores[i].request == alone.cores[i].request
+            seen.add(ctrl.cores[i].request)
+    assert {-1.0, 1.0} <= seen  # MiniMax's own request took both signs there
