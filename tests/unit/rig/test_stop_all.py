@@ -19,7 +19,10 @@ IGNORES_STOP = (
     "import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
     "signal.signal(signal.SIGTERM, signal.SIG_IGN); print('ready', flush=True); time.sleep(60)"
 )
-ENDS_ON_SIGINT = "import time; print('ready', flush=True); time.sleep(60)"
+ENDS_ON_SIGINT = (  # as a node does: its own handler (a background job starts with SIGINT ignored)
+    "import signal, time; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "print('ready', flush=True); time.sleep(60)"
+)
 
 
 def _node(tmp_path: Path, name: str, code: str) -> NodeProcess:
@@ -37,13 +40,12 @@ def test_sigint_is_enough_for_a_node_that_stops_and_the_rest_are_escalated(
     good = _node(tmp_path, "ECU", ENDS_ON_SIGINT)
     stubborn = _node(tmp_path, "CTRL", IGNORES_STOP)
     notes: list[str] = []
-    stop_all([good, stubborn], stop_timeout_s=2.0, note=notes.append)  # 0.3 s: too short
-    # for the good one's exit beside a loaded test stage (seen in CI)
+    stop_all([good, stubborn], stop_timeout_s=1.0, note=notes.append)
     assert not good.alive and not stubborn.alive
     assert good.exit_code != 0 and stubborn.exit_code == -9  # KeyboardInterrupt; SIGKILL
     assert notes == [
-        f"CTRL (pid {stubborn.pid}) still running 2 s after SIGINT: sending SIGTERM",
-        f"CTRL (pid {stubborn.pid}) still running 2 s after SIGTERM: sending SIGKILL",
+        f"CTRL (pid {stubborn.pid}) still running 1 s after SIGINT: sending SIGTERM",
+        f"CTRL (pid {stubborn.pid}) still running 1 s after SIGTERM: sending SIGKILL",
     ]
 
 
