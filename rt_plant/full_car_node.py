@@ -14,7 +14,10 @@ the half-step grid t = i h / 2, the same sensor bank, the DBC's quantization on 
 lockstep run equals the SIL run bit for bit. --trace writes the plant state (14 floats) and the
 four currents of every step. The road.* runtime parameters apply to every wheel's road that is
 not flat (WheelRoads.with_param; a road that does not take one, an ISO 8608 road's amplitude,
-is acknowledged as a bad value). Not there yet for the full car: --publish-truth, an FMU plant.
+is acknowledged as a bad value). --publish-truth sends the true outputs of every corner at each
+sample (body acceleration over the corner, wheel load, spring travel, lift-off) in the
+profile's PLANT_TRUTH frames with the sample's counter. Not there yet for the full car: an FMU
+plant.
 """
 
 from __future__ import annotations
@@ -35,6 +38,22 @@ from rt_plant.full_car_zoh import FullCar
 from rt_plant.node import PlantNode
 from rt_plant.road_wheels import WheelRoads, make_wheel_roads
 from rt_plant.sensors import sensor_profile
+
+TRUTH_SIGNALS = tuple(
+    f"{s}{c}"
+    for c in signals.FULL_CAR_CORNERS
+    for s in ("LiftedOff", "BodyAccel", "WheelLoad", "SpringTravel")
+)
+"""What --publish-truth sends per corner: the plant's true outputs at the sample instant."""
+
+
+def truth_messages(db: Any) -> list[str]:
+    """The PLANT_TRUTH frames of a full-car DBC (PLANT_TRUTH4, or PLANT_TRUTH_FL .. _RR): the
+    frames with a corner's LiftedOff flag, which no sensor frame has."""
+    return [
+        m.name for m in db.db.messages if any(s.name.startswith("LiftedOff") for s in m.signals)
+    ]
+
 
 DEFAULT_WHEEL_ROAD = "sine:amp=0.01,freq=1.3"
 """The paper's 1 cm sine at 1.3 Hz, under all four wheels at once (bench sil --vehicle full)."""
@@ -67,8 +86,6 @@ class FullCarPlantNode(PlantNode):
     ) -> WheelRoads:
         if plant is not None:
             raise ConfigError("--fmu is a quarter-car plant; it does not apply to the full car")
-        if publish_truth:
-            raise ConfigError("--publish-truth is not there yet for the full car")
         db = self.db
         self.car = FullCar(FullCarParams(), self.step_s)
         sensor_period_s = db.cycle_time_s(db.signal_message("BodyAccelFL"))
@@ -80,7 +97,13 @@ class FullCarPlantNode(PlantNode):
         self._plausibility = {
             c.frame_id: PlausibilityCheck(db, c.name) for c in self.state_frames.codecs
         }
-        self.truth = None
+        self.truth = None  # the quarter car's one frame; the full car's are truth_group
+        self.truth_group: FrameGroup | None = None
+        if publish_truth:
+            names = truth_messages(db)
+            if not names:
+                raise ConfigError(f"--publish-truth: {db.path.name} has no PLANT_TRUTH frame")
+            self.truth_group = FrameGroup(db, TRUTH_SIGNALS, key="Counter", messages=names)
         return road
 
     @property
@@ -146,6 +169,15 @@ class FullCarPlantNode(PlantNode):
         self._sent_ns[counter] = now_ns
         self._last_sample = (counter, measured)  # type: ignore[assignment]
         self._send_sample(counter, measured)
+        if self.truth_group is not None:
+            truth: dict[str, float] = {}
+            for i, c in enumerate(signals.FULL_CAR_CORNERS):
+                truth[f"LiftedOff{c}"] = int(out.lifted_off[i])
+                truth[f"BodyAccel{c}"] = corner[i]
+                truth[f"WheelLoad{c}"] = out.wheel_load[i]
+                truth[f"SpringTravel{c}"] = out.spring_travel[i]
+            for frame in self.truth_group.encode(truth, counter):
+                self.send(frame)
 
     def _send_sample(self, counter: int, s: Any) -> None:
         values = dict(zip(signals.FULL_CAR_SENSOR_SIGNALS, s, strict=True))

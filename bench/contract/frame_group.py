@@ -27,12 +27,24 @@ class FrameGroup:
 
     __slots__ = ("_parts", "_written", "codecs", "key", "names")
 
-    def __init__(self, db: BenchDatabase, signal_names: Iterable[str], key: str) -> None:
-        messages: list[str] = []
-        for name in signal_names:
-            message = db.signal_message(name)
-            if message not in messages:
-                messages.append(message)
+    def __init__(
+        self,
+        db: BenchDatabase,
+        signal_names: Iterable[str],
+        key: str,
+        messages: Iterable[str] | None = None,
+    ) -> None:
+        """``messages``: the frames by name, for signals outside the loop (the on-demand
+        PLANT_TRUTH frames carry the loop's names again); otherwise the frames that carry
+        ``signal_names`` (BenchDatabase.signal_message)."""
+        if messages is not None:
+            messages = list(messages)
+        else:
+            messages = []
+            for name in signal_names:
+                message = db.signal_message(name)
+                if message not in messages:
+                    messages.append(message)
         self.names = tuple(messages)
         self.codecs = tuple(FrameCodec(db, m) for m in messages)
         self.key = key

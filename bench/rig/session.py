@@ -175,17 +175,18 @@ def run_rig(
 
 def _check_full_car(options: RigOptions, db: BenchDatabase) -> None:
     """The full car's options, in one line each before any process starts: its strategy (one
-    law or four FL/FR/RL/RR), its wheel-road spec, and what it does not have yet."""
+    law or four FL/FR/RL/RR), its wheel-road spec, its truth frames, and what it does not have
+    yet."""
     from bench.contract.errors import ConfigError
     from controller.full_car_node import corner_strategies
-    from rt_plant.full_car_node import wheel_roads
+    from rt_plant.full_car_node import truth_messages, wheel_roads
 
     corner_strategies(options.strategy, db)
     wheel_roads(options.road)
     if options.fmu is not None:
         raise ConfigError("--fmu is a quarter-car plant; it does not apply to --vehicle full")
-    if options.publish_truth:
-        raise ConfigError("--publish-truth is not there yet for --vehicle full")
+    if options.publish_truth and not truth_messages(db):
+        raise ConfigError(f"--publish-truth: {db.path.name} has no PLANT_TRUTH frame")
 
 
 def _refuse_a_running_bench(

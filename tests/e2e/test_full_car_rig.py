@@ -97,6 +97,7 @@ def test_full_car_runs_on_fd_frames_at_the_dbc_rates_and_load(
     assert stats.load_ratio_worst == pytest.approx(1.0, rel=LOAD_REL), stats.load_worst
 
 
+@pytest.mark.no_timing
 @pytest.mark.parametrize(
     ("profile", "strategy", "seed"), [("fd", "skyhook_modal", 3), ("classic", "minimax", 2)]
 )
@@ -124,6 +125,7 @@ def test_lockstep_full_car_equals_sil_bit_for_bit(
     assert np.ptp(sil.current_a) > 0.5  # the dampers switched: the currents say something
 
 
+@pytest.mark.no_timing
 def test_a_classic_only_interface_is_refused_for_the_fd_profile(
     tmp_path: Path, bus_args: list[str]
 ) -> None:
@@ -135,6 +137,7 @@ def test_a_classic_only_interface_is_refused_for_the_fd_profile(
     assert not list(tmp_path.glob("*.log"))  # nothing started
 
 
+@pytest.mark.no_timing
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
@@ -268,3 +271,50 @@ def test_bench_set_changes_strategy_road_and_ecu_of_the_full_car(
     commands = _window(frames, "DAMPER_CMD4", at["modal"] + 0.2, at["modal"] + 1.2)
     assert len(commands) > 200
     assert {str(c["Strategy"]) for c in commands} == {"skyhook_modal"}
+
+
+@pytest.mark.parametrize("profile", ["fd", "classic"])
+def test_publish_truth_sends_every_corners_true_outputs(
+    tmp_path: Path, bus_args: list[str], profile: str
+) -> None:
+    """--publish-truth with ideal sensors: for every sample the PLANT_TRUTH frames (FD: one
+    PLANT_TRUTH4; classic: PLANT_TRUTH_FL .. _RR) carry the sample's counter and, per corner,
+    exactly what the sensor frames carry (both quantized alike), the tires in contact; with
+    realistic sensors they differ (the truth is no copy of the sensors)."""
+    db = load_database(FULL_CAR_DBC_PATHS[profile])
+    by_id = {m.frame_id: m.name for m in db.db.messages}
+    runs = {}
+    for sensors in ("ideal", "realistic"):
+        log = tmp_path / f"{sensors}.log"
+        result = run_bench(
+            ["up", "--vehicle", "full", "--dbc", str(db.path), "--duration", "3", "--quiet",
+             "--sensors", sensors, "--publish-truth", "--record", str(log),
+             "--log-dir", str(tmp_path / sensors), *bus_args]
+        )  # fmt: skip
+        assert result.returncode == 0, result.stderr + result.stdout
+        sensor_of: dict[int, dict] = {}  # counter -> merged sensor values of the newest sample
+        pairs = []
+        truth: dict[str, float] = {}
+        for f in can.LogReader(str(log)):
+            name = by_id.get(f.arbitration_id)
+            if name is None:
+                continue
+            values = db.db.decode_message(f.arbitration_id, f.data, decode_choices=False)
+            if name.startswith("SENS_"):
+                sensor_of.setdefault(int(values["Counter"]), {}).update(values)
+            elif name.startswith("PLANT_TRUTH"):
+                assert db.is_optional(name)
+                truth.update(values)
+                if name in ("PLANT_TRUTH4", "PLANT_TRUTH_RR"):  # the sample's last truth frame
+                    pairs.append((dict(sensor_of.get(int(truth["Counter"]), {})), truth))
+                    truth = {}
+        runs[sensors] = [(s, t) for s, t in pairs if s]
+    ideal, realistic = runs["ideal"], runs["realistic"]
+    assert len(ideal) > 500 and len(realistic) > 500
+    names = [f"{s}{c}" for c in ("FL", "FR", "RL", "RR") for s in ("WheelLoad", "SpringTravel")]
+    names += ["BodyAccelFL", "BodyAccelFR", "BodyAccelRL"]
+    for sensor, true in ideal[50:]:
+        assert all(sensor[n] == true[n] for n in names), (sensor, true)
+        assert not any(true[f"LiftedOff{c}"] for c in ("FL", "FR", "RL", "RR"))
+    differ = sum(any(s[n] != t[n] for n in names) for s, t in realistic[50:])
+    assert differ > 0.9 * len(realistic[50:])
