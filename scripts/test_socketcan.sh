@@ -5,7 +5,7 @@
 # vcan0 works (set up by scripts/setup_vcan.sh when the kernel has CAN and this is root),
 # otherwise inside one throwaway VM of scripts/vcan_vm.sh. It fails (never skips) when it
 # cannot run: pytest's exit status, or scripts/vcan_vm.sh's (64-70, see its header).
-# Environment: BENCH_SOCKETCAN_VM=1 forces the VM; BENCH_SOCKETCAN_TIMEOUT (s, default 600)
+# Environment: BENCH_SOCKETCAN_VM=1 forces the VM; BENCH_SOCKETCAN_TIMEOUT (s, default 900)
 # limits the VM run.
 set -euo pipefail
 # shellcheck source=scripts/_venv.sh
@@ -38,5 +38,5 @@ if [ "${BENCH_SOCKETCAN_VM:-0}" != 1 ] && vcan0_works; then
 else
   mode="VM"
   echo "test_socketcan: no usable vcan0 in this kernel: running the tier inside scripts/vcan_vm.sh" >&2
-  scripts/vcan_vm.sh --timeout "${BENCH_SOCKETCAN_TIMEOUT:-600}" "${pytest_cmd[@]}"
+  scripts/vcan_vm.sh --timeout "${BENCH_SOCKETCAN_TIMEOUT:-900}" "${pytest_cmd[@]}"
 fi

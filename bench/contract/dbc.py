@@ -168,6 +168,14 @@ class BenchDatabase:
         except KeyError:
             raise DbcError(f"{self.path}: no cyclic message carries {signal_name}") from None
 
+    def loop_messages(self) -> tuple[str, ...]:
+        """The messages of the closed loop, whose cycle time makes a rate profile: the quarter
+        car's LOOP_MESSAGES, or the frames of a full-car profile that carry its loop signals
+        (SENS_CAR, DAMPER_CMD4, DAMPER_STATE4; the classic profile's seven)."""
+        if self.vehicle == "quarter":
+            return LOOP_MESSAGES
+        return tuple(dict.fromkeys(self.signal_message(s) for s in signals.FULL_CAR_SIGNALS))
+
     def received_cyclic(self, node: str) -> tuple[str, ...]:
         """The cyclic messages ``node`` reads, each with an E2E receive check: the quarter
         car's signals.RECEIVED_CYCLIC, or the frames of a full-car profile that carry the
@@ -358,12 +366,13 @@ LOOP_MESSAGES = (
 
 
 def write_loop_profile(source: Path, target: Path, cycle_ms: int) -> Path:
-    """A copy of a DBC with GenMsgCycleTime cycle_ms for the four loop messages: the 1 kHz
-    profile (1 ms) of the benchmarks, or a slow profile for software-emulated machines. The
-    nodes take every period from the DBC, so such a copy is all a profile needs."""
+    """A copy of a DBC with GenMsgCycleTime cycle_ms for the loop messages (BenchDatabase.
+    loop_messages, the quarter car's four or a full-car profile's): the 1 kHz profile (1 ms)
+    of the benchmarks, or a slow profile for software-emulated machines. The nodes take every
+    period from the DBC, so such a copy is all a profile needs."""
     db = load_database(source)
     text = source.read_text()
-    for name in LOOP_MESSAGES:
+    for name in db.loop_messages():
         frame_id = db.message(name).frame_id
         text, n = re.subn(
             rf'(BA_ "GenMsgCycleTime" BO_ {frame_id} )\d+;', rf"\g<1>{cycle_ms};", text, count=1

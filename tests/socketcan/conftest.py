@@ -27,6 +27,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 DBC = ROOT / "dbc" / "suspension.dbc"
+FULL_CAR_FD_DBC = ROOT / "dbc" / "full_car_fd.dbc"
 CHANNEL = "vcan0"
 BUS_ARGS = ["--interface", "socketcan", "--channel", CHANNEL]
 STARTUP_S = float(os.environ.get("BENCH_SOCKETCAN_STARTUP_S", "240"))
@@ -122,6 +123,9 @@ def wait_until(what: str, check: Callable[[], bool], timeout_s: float, procs: li
 
 
 CANDUMP_LINE = re.compile(r"^\((\d+\.\d+)\) (\S+) ([0-9A-F]{3,8})#([0-9A-F]*)\s*$")
+CANDUMP_FD_LINE = re.compile(r"^\((\d+\.\d+)\) (\S+) ([0-9A-F]{3,8})##([0-9A-F])([0-9A-F]*)\s*$")
+"""A CAN FD frame in `candump -L`: ID##F then the data, F the flags nibble (1: bit-rate
+switch, 2: error state indicator)."""
 
 
 @dataclass(frozen=True)
@@ -129,15 +133,21 @@ class Frame:
     timestamp: float
     arbitration_id: int
     data: bytes
+    fd_flags: int | None = None
+    """None for a classic frame; the CAN FD flags of an FD frame."""
 
 
 def read_candump(path: Path) -> list[Frame]:
-    """Frames of a `candump -L` capture (complete lines only)."""
+    """Frames of a `candump -L` capture (complete lines only), classic and CAN FD."""
     frames = []
     for line in path.read_text().splitlines():
         m = CANDUMP_LINE.match(line)
         if m:
             frames.append(Frame(float(m[1]), int(m[3], 16), bytes.fromhex(m[4])))
+            continue
+        m = CANDUMP_FD_LINE.match(line)
+        if m:
+            frames.append(Frame(float(m[1]), int(m[3], 16), bytes.fromhex(m[5]), int(m[4], 16)))
     return frames
 
 
@@ -169,6 +179,7 @@ def bench_run(
     during: Callable[[Run, list[subprocess.Popen[bytes]]], None] | None = None,
     extra_procs: dict[str, list[str]] | None = None,
     bus_args: list[str] = BUS_ARGS,
+    dbc: Path = DBC,
 ) -> Run:
     """candump -L + `bench record -o record_name` + extra processes + `bench up up_args`, both
     on bus_args (none: the embedded default, which must find vcan0 by itself).
@@ -190,7 +201,7 @@ def bench_run(
     )
     up_argv = python_m(
         "bench", "up", "--quiet", "--duration", f"{RUN_S:g}", "--startup-timeout",
-        f"{STARTUP_S:g}", "--log-dir", str(folder / "logs"), "--dbc", str(slow_dbc(folder)),
+        f"{STARTUP_S:g}", "--log-dir", str(folder / "logs"), "--dbc", str(slow_dbc(folder, dbc)),
         f"--ecu-arg=--timeout-ms={ECU_TIMEOUT_MS}", *bus_args, *up_args,
     )  # fmt: skip
     up = start(up_argv, folder / "up.out")
@@ -223,11 +234,11 @@ def bench_run(
     return run
 
 
-def slow_dbc(folder: Path) -> Path:
-    """The slow profile's DBC for this run (see SLOW_CYCLE_MS)."""
+def slow_dbc(folder: Path, dbc: Path = DBC) -> Path:
+    """The slow profile of a DBC for this run (see SLOW_CYCLE_MS)."""
     from bench.contract.dbc import write_loop_profile
 
-    return write_loop_profile(DBC, folder / "suspension-slow.dbc", SLOW_CYCLE_MS)
+    return write_loop_profile(dbc, folder / f"{dbc.stem}-slow.dbc", SLOW_CYCLE_MS)
 
 
 def bench_ctrl_frame_hex(command: int, strategy: int, counter: int) -> str:
@@ -272,6 +283,21 @@ def external_controller_run(tmp_path_factory: pytest.TempPathFactory) -> Iterato
         "rec.log",
         during=lambda run, procs: None,
         extra_procs={"controller": controller},
+    )
+
+
+@pytest.fixture(scope="session")
+def full_car_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Run]:
+    """bench up --vehicle full over the CAN FD profile (slow), car at rest, `bench record --fd
+    -o rec.log`: the full car's FD frames on a real vcan0 with the FD MTU."""
+    folder = tmp_path_factory.mktemp("full_car_run")
+    yield bench_run(
+        folder,
+        ["--vehicle", "full", "--road", AT_REST_ROAD],
+        "rec.log",
+        during=lambda run, procs: None,
+        bus_args=[*BUS_ARGS, "--fd"],
+        dbc=FULL_CAR_FD_DBC,
     )
 
 

@@ -10,7 +10,7 @@ import cantools
 import pytest
 
 from bench.contract import signals
-from bench.contract.dbc import FULL_CAR_DBC_PATHS, load_database
+from bench.contract.dbc import FULL_CAR_DBC_PATHS, load_database, write_loop_profile
 from bench.contract.e2e import crc_ok, protect
 from bench.contract.errors import DbcError
 from bench.contract.frames import frame_time_s
@@ -166,3 +166,26 @@ def test_a_dbc_of_the_other_vehicle_is_refused() -> None:
     with pytest.raises(DbcError, match="describes the quarter car, not the full car"):
         QUARTER.require_vehicle("full")
     assert load_database(vehicle="full").path == FULL_CAR_DBC_PATHS["fd"]
+
+
+@pytest.mark.parametrize(
+    ("profile", "loop"),
+    [
+        ("fd", {"SENS_CAR", "DAMPER_CMD4", "DAMPER_STATE4"}),
+        ("classic", {"SENS_BODY", "SENS_FL", "SENS_FR", "SENS_RL", "SENS_RR", "DAMPER_CMD4",
+                     "DAMPER_STATE_F", "DAMPER_STATE_R"}),
+    ],
+)  # fmt: skip
+def test_a_rate_profile_of_a_full_car_dbc_sets_its_loop_messages(
+    tmp_path: Path, profile: str, loop: set[str]
+) -> None:
+    """write_loop_profile on a full-car DBC (the socketcan tier's 10 ms profile): every frame
+    of the loop at the new period, the on-demand and status frames as they were."""
+    source = load_database(FULL_CAR_DBC_PATHS[profile])
+    assert set(source.loop_messages()) == loop
+    slow = load_database(write_loop_profile(source.path, tmp_path / "slow.dbc", 10))
+    for m in slow.db.messages:
+        if m.cycle_time is not None:
+            expected = 0.010 if m.name in loop else source.cycle_time_s(m.name)
+            assert slow.cycle_time_s(m.name) == expected, m.name
+    assert slow.vehicle == "full"
