@@ -141,6 +141,7 @@ def test_bench_set_strategy_changes_the_damper_pattern(tmp_path: Path, bus_args:
     assert {DB.strategy_ids["passive_soft"], DB.strategy_ids["passive_hard"]} <= strategies
 
 
+@pytest.mark.no_timing
 @pytest.mark.parametrize("sensors", ["ideal", "realistic"])
 def test_lockstep_equals_sil_sample_for_sample(
     tmp_path: Path, bus_args: list[str], sensors: str

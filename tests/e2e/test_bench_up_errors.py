@@ -18,6 +18,7 @@ from tests.e2e.conftest import ROOT, one_line_error, run_bench, start_bench
 pytestmark = pytest.mark.e2e
 
 
+@pytest.mark.no_timing
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
@@ -40,6 +41,7 @@ def test_a_node_that_does_not_come_up_is_named(tmp_path: Path, bus_args: list[st
     assert "--step-us must be > 0" in result.stderr
 
 
+@pytest.mark.no_timing
 @pytest.mark.parametrize(
     ("module", "args", "needle"),
     [

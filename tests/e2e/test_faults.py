@@ -422,6 +422,7 @@ def test_paused_controller_ecu_fails_safe_then_recovers(run: Run) -> None:
     assert recovered(run.of("DAMPER_STATE", resumed + 1.0, run.marker(FaultKind.FLOOD)), soft)
 
 
+@pytest.mark.no_timing
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
@@ -447,6 +448,7 @@ def test_bad_fault_and_supervision_input(args: list[str], needle: str, tmp_path)
     one_line_error(run_bench([*args, *extra], timeout_s=60), needle)
 
 
+@pytest.mark.no_timing
 def test_dbc_without_bench_fault_is_refused(tmp_path) -> None:  # type: ignore[no-untyped-def]
     text = DB.path.read_text()
     start, end = text.index("BO_ 129 BENCH_FAULT"), text.index("BO_ 256 DAMPER_CMD")
@@ -459,6 +461,7 @@ def test_dbc_without_bench_fault_is_refused(tmp_path) -> None:  # type: ignore[n
                              timeout_s=60), "lacks BENCH_FAULT")  # fmt: skip
 
 
+@pytest.mark.no_timing
 def test_bench_fault_without_a_bench_is_one_line(bus_args: list[str]) -> None:
     result = run_bench(["fault", "drop:DAMPER_CMD", "--timeout", "0.5", *bus_args], timeout_s=60)
     one_line_error(result, "no acknowledgement from CTRL")

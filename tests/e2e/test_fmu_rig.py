@@ -89,6 +89,7 @@ def test_bench_up_steps_the_c_fmu_in_real_time(
     assert {0, 1} <= states  # skyhook switches HARD and SOFT on the FMU's signals
 
 
+@pytest.mark.no_timing
 @pytest.mark.parametrize("sensors", ["ideal", "realistic"])
 def test_lockstep_with_the_fmu_equals_bench_sil_fmu_bit_for_bit(
     tmp_path: Path, bus_args: list[str], test_fmu2: Path, test_map: Path, sensors: str

@@ -64,6 +64,7 @@ def run_with_listener(argv: list[str], tmp: Path) -> tuple[subprocess.CompletedP
     return result, heard
 
 
+@pytest.mark.no_timing
 @pytest.mark.parametrize("command", list(COMMANDS))
 def test_a_dbc_without_a_needed_signal_is_refused_and_nothing_starts(
     command: str, tmp_path: Path

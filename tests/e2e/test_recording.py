@@ -207,6 +207,7 @@ def test_bench_up_record_survives_sigkill(tmp_path: Path, bus_args: list[str]) -
     assert frames[-1].timestamp >= killed_at - BOUND_S, killed_at - frames[-1].timestamp
 
 
+@pytest.mark.no_timing
 def test_full_disk_is_one_line(tmp_path: Path, bus_args: list[str]) -> None:
     full = tmp_path / "full.log"
     full.symlink_to("/dev/full")
@@ -226,6 +227,7 @@ def test_full_disk_is_one_line(tmp_path: Path, bus_args: list[str]) -> None:
     assert re.search(r"PLANT\s+exit 0", up.stdout)  # the nodes were stopped gracefully
 
 
+@pytest.mark.no_timing
 @pytest.mark.parametrize("command", ["record", "up"])
 def test_unwritable_path_is_one_line(tmp_path: Path, bus_args: list[str], command: str) -> None:
     path = "/proc/bench-test.log"

@@ -98,6 +98,7 @@ def test_speed_and_a_node_filter(recording: Path, tmp_path: Path) -> None:
     assert span_r == pytest.approx(span_o / 2, abs=0.005), (span_o, span_r)
 
 
+@pytest.mark.no_timing
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
@@ -111,6 +112,7 @@ def test_bad_input_is_one_line(recording: Path, args: list[str], needle: str) ->
     one_line_error(run_bench(["replay", str(recording), *args], timeout_s=30), needle)
 
 
+@pytest.mark.no_timing
 def test_a_missing_or_broken_file_is_one_line(tmp_path: Path) -> None:
     one_line_error(run_bench(["replay", str(tmp_path / "none.log"), *udp_bus()]), "no such log")
     broken = tmp_path / "broken.blf"

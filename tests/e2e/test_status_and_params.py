@@ -89,6 +89,7 @@ def test_params_list_with_current_values(bench: list[str]) -> None:
     run_bench(["set", "minimax.lead_s", "0.01", *bench])
 
 
+@pytest.mark.no_timing
 def test_params_list_without_a_bench_shows_the_table_and_says_why_no_values() -> None:
     result = run_bench(["params", "list", *udp_bus()], timeout_s=30)
     assert result.returncode == 0, result.stderr
@@ -124,6 +125,7 @@ def test_save_keeps_the_strategy_and_load_restores_it(bench: list[str], tmp_path
     assert got.stdout.strip() == f"hybrid.alpha = {PARAMS['hybrid.alpha'].default:.7g} (CTRL)"
 
 
+@pytest.mark.no_timing
 @pytest.mark.parametrize(
     ("args", "needle"),
     [

@@ -167,6 +167,7 @@ def test_backoff_doubles_with_every_restart_and_the_last_death_ends_the_run(
         assert backoff - 0.02 <= wait <= backoff + BACKOFF_SPREAD_S, waits
 
 
+@pytest.mark.no_timing
 @pytest.mark.parametrize(
     ("module", "extra", "needle"),
     [

@@ -198,6 +198,7 @@ def test_the_dashboard_in_chromium(bench_and_ui: str, bus_args: list[str], tmp_p
     assert problems == [], problems
 
 
+@pytest.mark.no_timing
 def test_a_port_in_use_is_one_line(bus_args: list[str]) -> None:
     import socket
 
@@ -209,6 +210,7 @@ def test_a_port_in_use_is_one_line(bus_args: list[str]) -> None:
     one_line_error(result, f"cannot serve on 127.0.0.1:{port}")
 
 
+@pytest.mark.no_timing
 def test_bad_options_are_one_line(bus_args: list[str]) -> None:
     one_line_error(run_bench(["ui", "--port", "70000", *bus_args]), "--port")
     one_line_error(run_bench(["ui", "--host", "no.such.host.invalid", "--duration", "1",
@@ -223,6 +225,7 @@ def test_no_bench_on_the_bus_is_one_notice(bus_args: list[str]) -> None:
     assert len(result.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.no_timing
 def test_ui_is_registered_with_its_help() -> None:
     result = subprocess.run(
         [sys.executable, "-m", "bench", "ui", "--help"], capture_output=True, text=True,
