@@ -292,4 +292,9 @@ def load_runs(path: Path, db: BenchDatabase | None = None) -> tuple[list[RunSeri
         return _load_sil_folder(path)
     if path.suffix.lower() == ".json":
         return _load_sil_folder(path.parent)
-    return [_load_recording(path, db or load_database())], None
+    db = db or load_database()
+    if db.vehicle == "full":
+        from bench.analysis.full_car_loading import load_full_car_recording
+
+        return load_full_car_recording(path, db), None
+    return [_load_recording(path, db)], None

@@ -18,7 +18,7 @@ import numpy.typing as npt
 from bench.analysis.iso2631 import wk_filter
 from bench.analysis.runs import FAILSAFE, UNKNOWN, FloatArray, RunSeries
 from bench.sim.metrics import HARD_SHARE_THRESHOLD_A, compute_metrics
-from controller.strategies import STRATEGY_NAMES
+from controller.full_car import FULL_CAR_STRATEGIES
 
 METRIC_INFO: dict[str, tuple[str, str, float]] = {
     "body_accel_rms_mps2": ("a_B rms", "m/s²", 1.0),
@@ -115,8 +115,8 @@ def segments(run: RunSeries, settle_s: float = 3.0, switch_settle_s: float = 1.0
         if not mask.any():
             continue
         name = (
-            STRATEGY_NAMES[strategy_id]
-            if 0 <= strategy_id < len(STRATEGY_NAMES)
+            FULL_CAR_STRATEGIES[strategy_id]  # the quarter car's ids, then skyhook_modal (10)
+            if 0 <= strategy_id < len(FULL_CAR_STRATEGIES)
             else str(strategy_id)
         )
         out.append(

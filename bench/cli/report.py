@@ -16,7 +16,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Read a bus recording (.log .asc .blf .csv .trc .mf4; from `bench up "
         "--record`, true values where it has PLANT_TRUTH frames from --publish-truth, sensor "
         "frames otherwise) or a SIL result folder (`bench sil --out`, `bench run`), split it "
-        "into strategy segments and write metrics, PNG plots and report.md.",
+        "into strategy segments and write metrics, PNG plots and report.md. A full-car "
+        "recording (--dbc dbc/full_car_fd.dbc or the classic profile) gives one run per corner.",
     )
     p.add_argument("path", type=Path, metavar="FILE", help="recording, SIL folder or metrics.json")
     p.add_argument(
