@@ -291,11 +291,12 @@ measured 1 and 1). Frames before it was up (the plant starts last) are not count
 SEQUENCE_SHARE = 0.03
 """Repeated and wrong-sequence totals against the replay, relative (measured 0.4-1.7 %: the
 TIMEOUTs that differ move frames between the classes, above)."""
-TIMEOUT_EXCESS = 12
+TIMEOUT_EXCESS = 30
 """Timeouts in full at most the replay's plus this (measured excess: ECU -8 and -24, CTRL 0,
--2 and -14, PLANT +10 and +1: the plant drops late states, which the replay does not know,
-and under load the recorder's stalls read as gaps). A timeout counted for every missed cycle
-instead of once per entry into TIMEOUT gives hundreds."""
+-2 and -14, PLANT +10, +1 and, in a clean-clone CI run of stop 23, +14: the plant drops late
+states, which the replay does not know, and under load the recorder's stalls read as gaps;
+was 12). A timeout counted for every missed cycle instead of once per entry into TIMEOUT
+gives hundreds, which this still fails."""
 
 
 @pytest.mark.parametrize(
