@@ -39,22 +39,6 @@ from rt_plant.node import PlantNode
 from rt_plant.road_wheels import WheelRoads, make_wheel_roads
 from rt_plant.sensors import sensor_profile
 
-TRUTH_SIGNALS = tuple(
-    f"{s}{c}"
-    for c in signals.FULL_CAR_CORNERS
-    for s in ("LiftedOff", "BodyAccel", "WheelLoad", "SpringTravel")
-)
-"""What --publish-truth sends per corner: the plant's true outputs at the sample instant."""
-
-
-def truth_messages(db: Any) -> list[str]:
-    """The PLANT_TRUTH frames of a full-car DBC (PLANT_TRUTH4, or PLANT_TRUTH_FL .. _RR): the
-    frames with a corner's LiftedOff flag, which no sensor frame has."""
-    return [
-        m.name for m in db.db.messages if any(s.name.startswith("LiftedOff") for s in m.signals)
-    ]
-
-
 DEFAULT_WHEEL_ROAD = "sine:amp=0.01,freq=1.3"
 """The paper's 1 cm sine at 1.3 Hz, under all four wheels at once (bench sil --vehicle full)."""
 TRACE_HEADER = (
@@ -100,10 +84,12 @@ class FullCarPlantNode(PlantNode):
         self.truth = None  # the quarter car's one frame; the full car's are truth_group
         self.truth_group: FrameGroup | None = None
         if publish_truth:
-            names = truth_messages(db)
+            names = db.truth_messages()
             if not names:
                 raise ConfigError(f"--publish-truth: {db.path.name} has no PLANT_TRUTH frame")
-            self.truth_group = FrameGroup(db, TRUTH_SIGNALS, key="Counter", messages=names)
+            self.truth_group = FrameGroup(
+                db, signals.FULL_CAR_TRUTH_SIGNALS, key="Counter", messages=names
+            )
         return road
 
     @property

@@ -23,7 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.analysis.loading import UNKNOWN, _bench_ctrl_changes, _fault_changes, _sample_index
+from bench.analysis.loading import (
+    UNKNOWN,
+    _bench_ctrl_changes,
+    _fault_changes,
+    _sample_index,
+    latest_at,
+    plant_clock,
+)
 from bench.analysis.runs import FloatArray, RunSeries
 from bench.contract import signals, vehicle
 from bench.contract.codec import FrameCodec
@@ -42,24 +49,17 @@ STATIC_LOADS_N = {
     "RR": vehicle.STATIC_WHEEL_LOAD_REAR_N,
 }
 """Each corner's static wheel load (N) of the default full car, as the controller's calibration."""
-TRUTH_SIGNALS = tuple(
-    f"{s}{c}" for c in CORNERS for s in ("LiftedOff", "BodyAccel", "WheelLoad", "SpringTravel")
-)
-
-
-def _truth_messages(db: BenchDatabase) -> list[str]:
-    return [
-        m.name for m in db.db.messages if any(s.name.startswith("LiftedOff") for s in m.signals)
-    ]
 
 
 def load_full_car_recording(path: Path, db: BenchDatabase) -> list[RunSeries]:
     """The four corners of a full-car recording (module docstring); ConfigError in one line
     when it holds no whole sample."""
-    truth_names = _truth_messages(db)
+    truth_names = db.truth_messages()
     sensors = FrameGroup(db, signals.FULL_CAR_SENSOR_SIGNALS, key="Counter")
     truth = (
-        FrameGroup(db, TRUTH_SIGNALS, key="Counter", messages=truth_names) if truth_names else None
+        FrameGroup(db, signals.FULL_CAR_TRUTH_SIGNALS, key="Counter", messages=truth_names)
+        if truth_names
+        else None
     )
     states = FrameGroup(db, signals.FULL_CAR_STATE_SIGNALS, key="EchoSensorCounter")
     cmd = db.signal_message("PwmDutyFL")
@@ -129,13 +129,7 @@ def load_full_car_recording(path: Path, db: BenchDatabase) -> list[RunSeries]:
         lifted = {c: np.array([v[f"WheelLoad{c}"] <= 0.0 for v in vals]) for c in CORNERS}
 
     def latest(name: str, signal: str, default: float) -> FloatArray:
-        items = recs[name]
-        if not items:
-            return np.full(stamp.size, default)
-        t = np.array([r[0] for r in items])
-        v = np.array([r[1][signal] for r in items], dtype=np.float64)
-        where = np.searchsorted(t, stamp, side="right") - 1
-        return np.where(where >= 0, v[np.clip(where, 0, None)], default)
+        return latest_at(recs[name], signal, stamp, default)
 
     ctrl_status = signals.STATUS_MESSAGE_OF_NODE["CTRL"]
     if recs[cmd]:
@@ -144,9 +138,7 @@ def load_full_car_recording(path: Path, db: BenchDatabase) -> list[RunSeries]:
         recs["_page2"] = [(t, v) for t, v in recs[ctrl_status] if int(v["Page"]) == 2]
         strategy = latest("_page2", "Strategy", UNKNOWN).astype(np.int64)
 
-    def plant_time(t_wall: float) -> float:
-        return float(np.interp(t_wall, stamp, time_s, left=time_s[0] - (stamp[0] - t_wall)))
-
+    plant_time = plant_clock(stamp, time_s)
     changes = _bench_ctrl_changes(recs[signals.BENCH_CTRL], db, plant_time)
     changes += _fault_changes(recs[signals.BENCH_FAULT], db, plant_time)
     changes.sort(key=lambda c: c.t_s)

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -119,6 +119,29 @@ def _sample_index(counters: Sequence[int], times_s: Sequence[float], period_s: f
     return out
 
 
+def latest_at(
+    recs: Sequence[tuple[float, dict[str, float]]], signal: str, stamp: FloatArray, default: float
+) -> FloatArray:
+    """At each of the times ``stamp`` (s), the value of ``signal`` in the latest of ``recs``
+    (time, decoded values) received by then; ``default`` before the first or without any."""
+    if not recs:
+        return np.full(stamp.size, default)
+    t = np.array([r[0] for r in recs])
+    v = np.array([r[1][signal] for r in recs], dtype=np.float64)
+    where = np.searchsorted(t, stamp, side="right") - 1
+    return np.where(where >= 0, v[np.clip(where, 0, None)], default)
+
+
+def plant_clock(stamp: FloatArray, time_s: FloatArray) -> Callable[[float], float]:
+    """Wall-clock time (s) to plant time, interpolated between the samples' receive times and
+    their plant times (before the first sample: at the wall clock's rate)."""
+
+    def plant_time(t_wall: float) -> float:
+        return float(np.interp(t_wall, stamp, time_s, left=time_s[0] - (stamp[0] - t_wall)))
+
+    return plant_time
+
+
 def _load_recording(path: Path, db: BenchDatabase) -> RunSeries:
 
     ids = {m.frame_id: m.name for m in db.db.messages}
@@ -192,13 +215,7 @@ def _load_recording(path: Path, db: BenchDatabase) -> RunSeries:
     time_s = idx.astype(np.float64) * period_s
 
     def latest(name: str, signal: str, default: float) -> FloatArray:
-        recs = frames[name]
-        if not recs:
-            return np.full(stamp.size, default)
-        t = np.array([r[0] for r in recs])
-        v = np.array([r[1][signal] for r in recs], dtype=np.float64)
-        where = np.searchsorted(t, stamp, side="right") - 1
-        return np.where(where >= 0, v[np.clip(where, 0, None)], default)
+        return latest_at(frames[name], signal, stamp, default)
 
     current = latest(signals.DAMPER_STATE, "Current", math.nan)
     state = latest(signals.DAMPER_STATE, "DamperState", UNKNOWN).astype(np.int64)
@@ -209,8 +226,7 @@ def _load_recording(path: Path, db: BenchDatabase) -> RunSeries:
         frames["_CTRL_PAGE2"] = page2
         strategy = latest("_CTRL_PAGE2", "Strategy", UNKNOWN).astype(np.int64)
 
-    def plant_time(t_wall: float) -> float:
-        return float(np.interp(t_wall, stamp, time_s, left=time_s[0] - (stamp[0] - t_wall)))
+    plant_time = plant_clock(stamp, time_s)
 
     changes = _bench_ctrl_changes(frames[signals.BENCH_CTRL], db, plant_time)
     changes += _fault_changes(frames["BENCH_FAULT"], db, plant_time)

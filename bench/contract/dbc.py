@@ -176,6 +176,15 @@ class BenchDatabase:
             return LOOP_MESSAGES
         return tuple(dict.fromkeys(self.signal_message(s) for s in signals.FULL_CAR_SIGNALS))
 
+    def truth_messages(self) -> tuple[str, ...]:
+        """The full car's PLANT_TRUTH frames (PLANT_TRUTH4, or PLANT_TRUTH_FL .. _RR): the
+        frames with a corner's LiftedOff flag, which no sensor frame has."""
+        return tuple(
+            m.name
+            for m in self.db.messages
+            if any(s.name.startswith("LiftedOff") for s in m.signals)
+        )
+
     def received_cyclic(self, node: str) -> tuple[str, ...]:
         """The cyclic messages ``node`` reads, each with an E2E receive check: the quarter
         car's signals.RECEIVED_CYCLIC, or the frames of a full-car profile that carry the

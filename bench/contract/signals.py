@@ -159,6 +159,13 @@ FULL_CAR_RECEIVED_SIGNALS: dict[str, tuple[str, ...]] = {
 }
 """The full car's RECEIVED_CYCLIC, by signal: each node reads (with an E2E receive check) the
 frames of its profile that carry these."""
+FULL_CAR_TRUTH_SIGNALS: tuple[str, ...] = tuple(
+    f"{s}{c}"
+    for c in FULL_CAR_CORNERS
+    for s in ("LiftedOff", "BodyAccel", "WheelLoad", "SpringTravel")
+)
+"""What `--publish-truth` sends per corner of the full car (the PLANT_TRUTH frames): the plant's
+true lift-off, body acceleration over the corner, wheel load and spring travel at a sample."""
 WHEEL_LOAD_REQUEST4 = "WHEEL_LOAD_REQUEST4"
 FULL_CAR_OPTIONAL_RECEIVED: dict[str, tuple[str, ...]] = {"CTRL": (WHEEL_LOAD_REQUEST4,)}
 """On-demand frames a full-car node reads with an E2E receive check where its DBC has them

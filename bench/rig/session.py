@@ -179,13 +179,13 @@ def _check_full_car(options: RigOptions, db: BenchDatabase) -> None:
     yet."""
     from bench.contract.errors import ConfigError
     from controller.full_car_node import corner_strategies
-    from rt_plant.full_car_node import truth_messages, wheel_roads
+    from rt_plant.full_car_node import wheel_roads
 
     corner_strategies(options.strategy, db)
     wheel_roads(options.road)
     if options.fmu is not None:
         raise ConfigError("--fmu is a quarter-car plant; it does not apply to --vehicle full")
-    if options.publish_truth and not truth_messages(db):
+    if options.publish_truth and not db.truth_messages():
         raise ConfigError(f"--publish-truth: {db.path.name} has no PLANT_TRUTH frame")
 
 
