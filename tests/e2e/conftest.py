@@ -62,11 +62,16 @@ def wait_until_up(bus_args: list[str], timeout_s: float = 60.0) -> None:
     raise AssertionError("the bench did not come up")
 
 
-@pytest.fixture
-def bus_args() -> list[str]:
-    """python-can options of a test-private udp_multicast bus on this host."""
+def private_bus_args() -> list[str]:
+    """python-can options of a test-private udp_multicast bus on this host (a random port)."""
     port = random.Random().randrange(40000, 60000)
     return [
         "--interface", "udp_multicast", "--channel", "239.192.77.1",
         "--bus-kwargs", f"port={port}", "hop_limit=0",
     ]  # fmt: skip
+
+
+@pytest.fixture
+def bus_args() -> list[str]:
+    """python-can options of a test-private udp_multicast bus on this host."""
+    return private_bus_args()

@@ -29,7 +29,7 @@ from bench.contract.dbc import load_database
 from bench.contract.e2e import E2EChecker, E2EState, crc_ok
 from bench.contract.faults import FaultKind
 from bench.runtime.node import RX_TIMEOUT_CYCLES
-from tests.e2e.conftest import one_line_error, run_bench
+from tests.e2e.conftest import one_line_error, private_bus_args, run_bench
 
 pytestmark = pytest.mark.e2e
 DB = load_database()
@@ -121,12 +121,8 @@ class Run:
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
-    import random
-
     tmp = tmp_path_factory.mktemp("faults")
-    port = random.Random().randrange(40000, 60000)
-    bus_args = ["--interface", "udp_multicast", "--channel", "239.192.77.1",
-                "--bus-kwargs", f"port={port}", "hop_limit=0"]  # fmt: skip
+    bus_args = private_bus_args()
     log, trace = tmp / "run.log", tmp / "trace.csv"
     faults: list[str] = []
     for i, spec in enumerate(SCHEDULE):

@@ -15,7 +15,6 @@ The controller runs passive_soft, so a healthy loop is 100 % (SOFT) everywhere."
 from __future__ import annotations
 
 import json
-import random
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,7 +24,7 @@ import pytest
 
 from bench.contract.dbc import load_database
 from bench.contract.faults import FaultKind
-from tests.e2e.conftest import run_bench
+from tests.e2e.conftest import private_bus_args, run_bench
 
 pytestmark = pytest.mark.e2e
 DB = load_database(vehicle="full")
@@ -79,9 +78,7 @@ def _windows(faults: list[can.Message]) -> list[tuple[float, float]]:
 @pytest.fixture(scope="module")
 def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
     tmp: Path = tmp_path_factory.mktemp("full_car_faults")
-    port = random.Random().randrange(40000, 60000)
-    bus_args = ["--interface", "udp_multicast", "--channel", "239.192.77.1",
-                "--bus-kwargs", f"port={port}", "hop_limit=0"]  # fmt: skip
+    bus_args = private_bus_args()
     faults: list[str] = []
     for i, spec in enumerate(SCHEDULE):
         faults += ["--fault", f"{spec}@{START_S + i * EVERY_S:g}s+{LENGTH_S:g}s"]

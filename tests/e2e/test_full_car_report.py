@@ -23,7 +23,13 @@ import pytest
 from bench.contract.dbc import FULL_CAR_DBC_PATHS, load_database
 from bench.sim.full_car_config import FullCarSilConfig
 from bench.sim.full_car_loop import run_full_car_sil
-from tests.e2e.conftest import one_line_error, run_bench, start_bench, wait_until_up
+from tests.e2e.conftest import (
+    one_line_error,
+    private_bus_args,
+    run_bench,
+    start_bench,
+    wait_until_up,
+)
 
 pytestmark = pytest.mark.e2e
 FD = str(FULL_CAR_DBC_PATHS["fd"])
@@ -45,12 +51,8 @@ over a corner read from a neighbour's figures is 2.6-15 % off and fails."""
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    import random
-
     tmp = tmp_path_factory.mktemp("full_car_report")
-    port = random.Random().randrange(40000, 60000)
-    bus_args = ["--interface", "udp_multicast", "--channel", "239.192.77.1",
-                "--bus-kwargs", f"port={port}", "hop_limit=0"]  # fmt: skip
+    bus_args = private_bus_args()
     log = tmp / "run.log"
     bench = start_bench(
         ["up", "--vehicle", "full", "--duration", "60", "--quiet", "--publish-truth",
