@@ -6,10 +6,11 @@ from __future__ import annotations
 import signal
 import subprocess
 from collections import defaultdict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import can
 
@@ -20,6 +21,22 @@ from tests.e2e.conftest import start_bench, wait_until_up
 
 DB = load_database()
 ID = {m.name: m.frame_id for m in DB.db.messages}
+
+
+RECOVERED_RUN = 100
+"""Recovered: a run of this many consecutive healthy frames (200 ms at 2 ms) before the next
+fault. Not "every frame": on a loaded host a node that stalls for over 20 ms catches up its
+ticks back to back and may time out once on its own (counted, and recovered as well)."""
+
+
+def recovered(frames: Iterable[Any], healthy: Callable[[dict[str, float]], bool]) -> bool:
+    """True when ``frames`` (each with decoded ``values``) hold RECOVERED_RUN healthy ones in
+    a row (tests/e2e/test_faults.py, test_full_car_faults.py)."""
+    longest = streak = 0
+    for f in frames:
+        streak = streak + 1 if healthy(f.values) else 0
+        longest = max(longest, streak)
+    return longest >= RECOVERED_RUN
 
 
 @contextmanager

@@ -29,6 +29,7 @@ from bench.contract.dbc import load_database
 from bench.contract.e2e import E2EChecker, E2EState, crc_ok
 from bench.contract.faults import FaultKind
 from bench.runtime.node import RX_TIMEOUT_CYCLES
+from tests.e2e.claims import recovered
 from tests.e2e.conftest import one_line_error, private_bus_args, run_bench
 
 pytestmark = pytest.mark.e2e
@@ -163,20 +164,6 @@ def test_every_injection_is_on_record(run: Run) -> None:
     for kind in (1, 6, 4, 5, 7, 2, 3, FaultKind.FLOOD, FaultKind.PAUSE, FaultKind.RESUME):
         assert kind in kinds, kind
     assert "faults injected" in run.stdout
-
-
-RECOVERED_RUN = 100
-"""Recovered: a run of this many consecutive healthy frames (200 ms at 2 ms) before the next
-fault. Not "every frame": on a loaded host a node that stalls for over 20 ms catches up its
-ticks back to back and may time out once on its own (counted, and recovered as well)."""
-
-
-def recovered(frames: list[Frame], healthy) -> bool:  # type: ignore[no-untyped-def]
-    longest = streak = 0
-    for f in frames:
-        streak = streak + 1 if healthy(f.values) else 0
-        longest = max(longest, streak)
-    return longest >= RECOVERED_RUN
 
 
 def soft(values: dict[str, float]) -> bool:

@@ -9,7 +9,8 @@ frames with a schedule of faults, recorded; then, from the recording, what each 
 * ``corrupt:SENS_CAR``: the sensor frame fails its CRC at the controller, which counts it and
   commands hard (0 %) on all four corners while it lasts.
 
-Each, then, recovers: SOFT on every channel, 100 % on every command, before the next fault.
+Each, then, recovers (tests/e2e/claims.recovered): SOFT on every channel, 100 % on every
+command, before the next fault.
 The controller runs passive_soft, so a healthy loop is 100 % (SOFT) everywhere."""
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import pytest
 
 from bench.contract.dbc import load_database
 from bench.contract.faults import FaultKind
+from tests.e2e.claims import recovered
 from tests.e2e.conftest import private_bus_args, run_bench
 
 pytestmark = pytest.mark.e2e
@@ -33,9 +35,6 @@ CORNERS = ("FL", "FR", "RL", "RR")
 FAILSAFE, HARD, SOFT = 3, 0, 1
 SCHEDULE = ["substitute:DAMPER_CMD4.PwmDutyRR:102.3", "drop:DAMPER_CMD4", "corrupt:SENS_CAR"]
 START_S, EVERY_S, LENGTH_S = 3.0, 3.0, 1.0
-RECOVERED_RUN = 100
-"""Recovered: this many consecutive healthy frames (200 ms at 2 ms) before the next fault, as
-tests/e2e/test_faults.py (a loaded host may stall a node once on its own)."""
 
 
 @dataclass
@@ -115,14 +114,6 @@ def _share(frames: list[Frame], test) -> float:  # type: ignore[no-untyped-def]
     return float(np.mean([bool(test(f.values)) for f in frames]))
 
 
-def _recovered(frames: list[Frame], healthy) -> bool:  # type: ignore[no-untyped-def]
-    longest = streak = 0
-    for f in frames:
-        streak = streak + 1 if healthy(f.values) else 0
-        longest = max(longest, streak)
-    return longest >= RECOVERED_RUN
-
-
 def _all_soft(v: dict[str, float]) -> bool:
     return all(int(v[f"DamperState{c}"]) == SOFT for c in CORNERS)
 
@@ -140,7 +131,7 @@ def test_an_out_of_range_duty_fails_its_own_channel_only(run: Run) -> None:
     for c in CORNERS[:3]:
         assert _share(states, lambda v, c=c: int(v[f"DamperState{c}"]) == SOFT) > 0.95, c
         assert _share(states, lambda v, c=c: v[f"FaultDutyRange{c}"] == 0) == 1.0, c
-    assert _recovered(run.of("DAMPER_STATE4", *run.recovery(0)), _all_soft)
+    assert recovered(run.of("DAMPER_STATE4", *run.recovery(0)), _all_soft)
 
 
 def test_no_command_fails_all_four_channels(run: Run) -> None:
@@ -150,7 +141,7 @@ def test_no_command_fails_all_four_channels(run: Run) -> None:
     for c in CORNERS:
         assert _share(states, lambda v, c=c: int(v[f"DamperState{c}"]) == FAILSAFE) > 0.9, c
         assert _share(states, lambda v, c=c: v[f"FaultCmdTimeout{c}"] == 1) > 0.9, c
-    assert _recovered(run.of("DAMPER_STATE4", *run.recovery(1)), _all_soft)
+    assert recovered(run.of("DAMPER_STATE4", *run.recovery(1)), _all_soft)
 
 
 def test_a_corrupt_sensor_frame_is_counted_and_commands_hard_on_all_corners(run: Run) -> None:
@@ -160,7 +151,7 @@ def test_a_corrupt_sensor_frame_is_counted_and_commands_hard_on_all_corners(run:
     assert all(f.values[f"PwmDuty{c}"] == 0.0 for f in cmds for c in CORNERS)
     crc = run.totals["ctrl"]["e2e"]["SENS_CAR"]["crc_errors"]
     assert 300 < crc <= 520, crc  # 1 s of 500 frames/s, all corrupted (and no other)
-    assert _recovered(
+    assert recovered(
         run.of("DAMPER_CMD4", *run.recovery(2)),
         lambda v: all(v[f"PwmDuty{c}"] == 100.0 for c in CORNERS),
     )

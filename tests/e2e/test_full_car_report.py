@@ -13,7 +13,6 @@ quarter car's metrics, segments and plots. A real `bench up --vehicle full --pub
 from __future__ import annotations
 
 import json
-import signal
 import time
 from pathlib import Path
 
@@ -23,13 +22,8 @@ import pytest
 from bench.contract.dbc import FULL_CAR_DBC_PATHS, load_database
 from bench.sim.full_car_config import FullCarSilConfig
 from bench.sim.full_car_loop import run_full_car_sil
-from tests.e2e.conftest import (
-    one_line_error,
-    private_bus_args,
-    run_bench,
-    start_bench,
-    wait_until_up,
-)
+from tests.e2e.claims import running_bench
+from tests.e2e.conftest import one_line_error, private_bus_args, run_bench
 
 pytestmark = pytest.mark.e2e
 FD = str(FULL_CAR_DBC_PATHS["fd"])
@@ -54,22 +48,13 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
     tmp = tmp_path_factory.mktemp("full_car_report")
     bus_args = private_bus_args()
     log = tmp / "run.log"
-    bench = start_bench(
-        ["up", "--vehicle", "full", "--duration", "60", "--quiet", "--publish-truth",
-         "--road", ROAD, "--seed", "3", "--record", str(log), "--log-dir", str(tmp), *bus_args],
-        tmp / "up.out",
-    )  # fmt: skip
-    try:
-        wait_until_up(bus_args)
+    args = ["--vehicle", "full", "--publish-truth", "--road", ROAD, "--seed", "3",
+            "--record", str(log)]  # fmt: skip
+    with running_bench(args, bus_args, tmp):
         time.sleep(8.0)
         result = run_bench(["set", "strategy", "passive_hard", "--dbc", FD, *bus_args])
         assert result.returncode == 0, result.stderr
         time.sleep(4.0)
-        bench.send_signal(signal.SIGINT)
-        assert bench.wait(timeout=60) == 0, (tmp / "up.out").read_text()
-    finally:
-        if bench.poll() is None:
-            bench.kill()
     return log
 
 

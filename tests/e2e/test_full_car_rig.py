@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import re
-import signal
 import time
 from pathlib import Path
 
@@ -21,7 +20,8 @@ from bench.contract.dbc import FULL_CAR_DBC_PATHS, load_database
 from bench.contract.e2e import crc_ok
 from bench.sim.full_car_config import FullCarSilConfig
 from bench.sim.full_car_loop import run_full_car_sil
-from tests.e2e.conftest import one_line_error, run_bench, start_bench, wait_until_up
+from tests.e2e.claims import running_bench
+from tests.e2e.conftest import one_line_error, run_bench
 
 pytestmark = pytest.mark.e2e
 DB = load_database(vehicle="full")
@@ -212,13 +212,8 @@ def test_bench_set_changes_strategy_road_and_ecu_of_the_full_car(
     double; a controller and an ECU parameter read back as set; skyhook_modal in the command."""
     log = tmp_path / "run.log"
     fd = ["--dbc", "dbc/full_car_fd.dbc"]
-    bench = start_bench(
-        ["up", "--vehicle", "full", "--duration", "60", "--quiet", "--strategy", "passive_soft",
-         "--record", str(log), "--log-dir", str(tmp_path), *bus_args],
-        tmp_path / "up.out",
-    )  # fmt: skip
-    try:
-        wait_until_up(bus_args)
+    args = ["--vehicle", "full", "--strategy", "passive_soft", "--record", str(log)]
+    with running_bench(args, bus_args, tmp_path):
         time.sleep(3.0)
         steps = [
             ("strategy", "passive_hard", "CTRL acknowledged strategy=passive_hard"),
@@ -246,11 +241,6 @@ def test_bench_set_changes_strategy_road_and_ecu_of_the_full_car(
         assert modal.returncode == 0, modal.stderr
         at["modal"] = time.time()
         time.sleep(1.5)
-        bench.send_signal(signal.SIGINT)
-        assert bench.wait(timeout=60) == 0, (tmp_path / "up.out").read_text()
-    finally:
-        if bench.poll() is None:
-            bench.kill()
     frames = list(can.LogReader(str(log)))
     t_hard = at["strategy"]
     soft = _window(frames, "DAMPER_STATE4", t_hard - 2.0, t_hard - 0.5)
