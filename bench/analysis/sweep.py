@@ -226,10 +226,8 @@ def _tasks(spec: SweepSpec, n_tasks: int) -> list[tuple[list[tuple[str, int]], l
     from bench.sim.batch import BatchScenario
 
     keys = [(s, i) for s in spec.strategies for i in range(len(spec.frequencies_hz))]
-    n_tasks = max(1, min(n_tasks, len(keys)))
-    bounds = np.linspace(0, len(keys), n_tasks + 1).round().astype(int)
     out = []
-    for a, b in itertools.pairwise(bounds):
+    for a, b in chunk_bounds(len(keys), n_tasks):
         chunk = keys[a:b]
         scenarios = [
             BatchScenario(
@@ -256,17 +254,43 @@ def run_sweep(
     processes, ``workers`` of them, default the CPU count; 1 runs in this process).
     ``tasks``: number of chunks (default twice the workers). ``progress``: a tqdm bar on
     stderr (None: when stderr is a terminal)."""
-    from tqdm import tqdm
-
-    config = spec.config()
     n_workers = workers or os.cpu_count() or 1
     chunks = _tasks(spec, tasks or max(2 * n_workers, 1))
-    results: dict[int, list[dict[str, float]]] = {}
+    results = run_chunks(
+        _run_task, spec.config(), [sc for _, sc in chunks], scheduler=scheduler,
+        workers=n_workers, progress=progress, on_done=on_done,
+    )  # fmt: skip
+    per_strategy: dict[str, list[dict[str, float]]] = {
+        s: [{}] * len(spec.frequencies_hz) for s in spec.strategies
+    }
+    for (keys, _), metrics in zip(chunks, results, strict=True):
+        for (s, fi), m in zip(keys, metrics, strict=True):
+            per_strategy[s][fi] = m
+    return SweepResult(spec, np.array(spec.frequencies_hz), per_strategy)
+
+
+def run_chunks(
+    task: Callable[[Any, Sequence[Any]], list[Any]],
+    config: Any,
+    chunks: Sequence[Sequence[Any]],
+    *,
+    scheduler: str | None = None,
+    workers: int = 1,
+    progress: bool | None = None,
+    on_done: Callable[[int, int], None] | None = None,
+) -> list[list[Any]]:
+    """``task(config, chunk)`` for every chunk, in chunk order: on a Dask distributed scheduler
+    (its address), on ``workers`` local processes, or in this process (workers 1). ``task``
+    must be a module-level function (it is pickled). ``progress``: a tqdm bar on stderr (None:
+    when stderr is a terminal); ``on_done(done, total)`` after each chunk."""
+    from tqdm import tqdm
+
+    results: dict[int, list[Any]] = {}
     show = sys.stderr.isatty() if progress is None else progress
     bar = tqdm(total=len(chunks), desc="sweep", unit="task", disable=not show, file=sys.stderr)
 
-    def done(i: int, metrics: list[dict[str, float]]) -> None:
-        results[i] = metrics
+    def done(i: int, out: list[Any]) -> None:
+        results[i] = out
         bar.update(1)
         if on_done is not None:
             on_done(len(results), len(chunks))
@@ -283,35 +307,34 @@ def run_sweep(
                 raise ConfigError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
             try:
                 futures = {
-                    client.submit(_run_task, config, sc, pure=False): i
-                    for i, (_, sc) in enumerate(chunks)
+                    client.submit(task, config, chunk, pure=False): i
+                    for i, chunk in enumerate(chunks)
                 }
                 for fut in as_completed(futures):
                     done(futures[fut], fut.result())
             finally:
                 client.close()
-        elif n_workers == 1:
-            for i, (_, sc) in enumerate(chunks):
-                done(i, _run_task(config, sc))
+        elif workers == 1:
+            for i, chunk in enumerate(chunks):
+                done(i, task(config, chunk))
         else:
             from concurrent.futures import ProcessPoolExecutor
             from concurrent.futures import as_completed as cf_completed
 
-            with ProcessPoolExecutor(max_workers=n_workers) as pool:
-                pending = {
-                    pool.submit(_run_task, config, sc): i for i, (_, sc) in enumerate(chunks)
-                }
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                pending = {pool.submit(task, config, chunk): i for i, chunk in enumerate(chunks)}
                 for fut in cf_completed(pending):
                     done(pending[fut], fut.result())
     finally:
         bar.close()
-    per_strategy: dict[str, list[dict[str, float]]] = {
-        s: [{}] * len(spec.frequencies_hz) for s in spec.strategies
-    }
-    for i, (keys, _) in enumerate(chunks):
-        for (s, fi), m in zip(keys, results[i], strict=True):
-            per_strategy[s][fi] = m
-    return SweepResult(spec, np.array(spec.frequencies_hz), per_strategy)
+    return [results[i] for i in range(len(chunks))]
+
+
+def chunk_bounds(n_items: int, n_tasks: int) -> list[tuple[int, int]]:
+    """``n_tasks`` (at most n_items, at least 1) contiguous index ranges covering n_items."""
+    n_tasks = max(1, min(n_tasks, n_items))
+    bounds = np.linspace(0, n_items, n_tasks + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in itertools.pairwise(bounds)]
 
 
 # --------------------------------------------------------------------------- output

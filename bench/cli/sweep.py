@@ -1,13 +1,18 @@
 """`bench sweep`: stepped-sine frequency response (transmissibility) of the closed loop for
-several strategies, on local worker processes or a Dask distributed cluster."""
+several strategies, on local worker processes or a Dask distributed cluster; the quarter car,
+or the full car's heave, pitch and roll (--vehicle full)."""
 
 from __future__ import annotations
 
 import argparse
+import textwrap
 import time
 from pathlib import Path
 
 from bench.runtime.args import SEED, non_negative_float, positive_float, positive_int
+
+QUARTER_DEFAULT = "passive_soft,passive_hard,skyhook,minimax"
+FULL_DEFAULT = "passive_soft,passive_hard,skyhook,skyhook_modal,minimax"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -17,13 +22,25 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="One sine dwell per frequency (settle, then a window of whole periods) "
         "through the batch SIL: gain of body acceleration and of dynamic wheel load per metre "
         "of road (and per m/s of road velocity), the body resonance and wheel hop per "
-        "strategy, CSV/JSON and a PNG. Local worker processes by default; --scheduler "
-        "ADDRESS runs the tasks on a Dask distributed cluster.",
+        "strategy, CSV/JSON and a PNG. --vehicle full: the four wheels driven in heave, "
+        "pitch or roll (a shaker rig), the transmissibility of each body mode. Local worker "
+        "processes by default; --scheduler ADDRESS runs the tasks on a Dask distributed "
+        "cluster.",
+    )
+    p.add_argument(
+        "--vehicle",
+        choices=("quarter", "full"),
+        default="quarter",
+        help="quarter: the paper's corner (default); full: the 7-DOF car's heave, pitch, roll",
     )
     p.add_argument(
         "--strategies",
-        default="passive_soft,passive_hard,skyhook,minimax",
-        help="comma-separated strategies (passive_soft,passive_hard,skyhook,minimax)",
+        help=f"comma-separated strategies (default {QUARTER_DEFAULT}; full car: {FULL_DEFAULT})",
+    )
+    p.add_argument(
+        "--modes",
+        default="heave,pitch,roll",
+        help="full car: the body modes driven, comma-separated (heave,pitch,roll)",
     )
     p.add_argument("--fmin", type=positive_float, default=0.5, help="lowest frequency, Hz (0.5)")
     p.add_argument("--fmax", type=positive_float, default=25.0, help="highest frequency, Hz (25)")
@@ -83,7 +100,10 @@ def run(args: argparse.Namespace) -> int:
             "--fmu: the sweep runs the vectorized batch SIL, which steps the built-in plant "
             "only; run an FMU plant with bench sil --fmu (one run per strategy, any --road)"
         )
-    strategies = tuple(s.strip() for s in args.strategies.split(",") if s.strip())
+    names = args.strategies or (FULL_DEFAULT if args.vehicle == "full" else QUARTER_DEFAULT)
+    strategies = tuple(s.strip() for s in names.split(",") if s.strip())
+    if args.vehicle == "full":
+        return _run_full_car(args, strategies)
     spec = SweepSpec(
         strategies=strategies,
         frequencies_hz=sweep_frequencies(args.fmin, args.fmax, args.count, args.window),
@@ -113,5 +133,55 @@ def run(args: argparse.Namespace) -> int:
         "velocity above 4 Hz (per metre of road its peak sits higher: last columns)"
     )
     files = write_sweep(result, args.out, plots=not args.no_plots)
+    print(f"{time.perf_counter() - t0:.1f} s; wrote {len(files)} files to {args.out}/")
+    return 0
+
+
+def say(text: str) -> None:
+    """Print prose wrapped to 100 columns."""
+    print(textwrap.fill(text, width=100, subsequent_indent="  "))
+
+
+def _run_full_car(args: argparse.Namespace, strategies: tuple[str, ...]) -> int:
+    from bench.analysis.full_car_sweep import (
+        FullCarSweepSpec,
+        format_full_car_peaks,
+        run_full_car_sweep,
+        write_full_car_sweep,
+    )
+    from bench.analysis.sweep import sweep_frequencies
+
+    modes = tuple(m.strip().lower() for m in args.modes.split(",") if m.strip())
+    spec = FullCarSweepSpec(
+        strategies=strategies,
+        modes=modes,
+        frequencies_hz=sweep_frequencies(args.fmin, args.fmax, args.count, args.window),
+        amplitude_m=args.amp,
+        velocity_mps=args.vel,
+        settle_s=args.settle,
+        window_s=args.window,
+        sensors=args.sensors,
+        seed=args.seed,
+        ideal_state=args.ideal_state,
+    )
+    where = f"Dask scheduler {args.scheduler}" if args.scheduler else "local processes"
+    say(
+        f"sweep (full car): {len(spec.frequencies_hz)} frequencies {spec.frequencies_hz[0]:g}.."
+        f"{spec.frequencies_hz[-1]:g} Hz x {len(strategies)} strategies x {', '.join(modes)}, "
+        f"{spec.mode}, on {where}"
+    )
+    t0 = time.perf_counter()
+    result = run_full_car_sweep(
+        spec, scheduler=args.scheduler, workers=args.workers, tasks=args.tasks,
+        progress=args.progress,
+    )  # fmt: skip
+    print(format_full_car_peaks(result))
+    say(
+        "body peak: maximum up to 3 Hz of the mode's transmissibility T (body acceleration "
+        "per road input over w^2, dimensionless; * on the band edge), gain: the acceleration "
+        "per road input there ((m/s2)/m, (rad/s2)/rad); wheel hop: peak of the corners' mean "
+        "dynamic wheel load per m/s of road velocity above 4 Hz"
+    )
+    files = write_full_car_sweep(result, args.out, plots=not args.no_plots)
     print(f"{time.perf_counter() - t0:.1f} s; wrote {len(files)} files to {args.out}/")
     return 0
