@@ -39,8 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--modes",
-        default="heave,pitch,roll",
-        help="full car: the body modes driven, comma-separated (heave,pitch,roll)",
+        help="full car: the body modes driven, comma-separated (default heave,pitch,roll)",
     )
     p.add_argument("--fmin", type=positive_float, default=0.5, help="lowest frequency, Hz (0.5)")
     p.add_argument("--fmax", type=positive_float, default=25.0, help="highest frequency, Hz (25)")
@@ -104,6 +103,10 @@ def run(args: argparse.Namespace) -> int:
     strategies = tuple(s.strip() for s in names.split(",") if s.strip())
     if args.vehicle == "full":
         return _run_full_car(args, strategies)
+    if args.modes is not None:
+        from bench.contract.errors import ConfigError
+
+        raise ConfigError("--modes drives the full car's body modes; add --vehicle full")
     spec = SweepSpec(
         strategies=strategies,
         frequencies_hz=sweep_frequencies(args.fmin, args.fmax, args.count, args.window),
@@ -151,7 +154,7 @@ def _run_full_car(args: argparse.Namespace, strategies: tuple[str, ...]) -> int:
     )
     from bench.analysis.sweep import sweep_frequencies
 
-    modes = tuple(m.strip().lower() for m in args.modes.split(",") if m.strip())
+    modes = tuple(m.strip().lower() for m in (args.modes or "heave,pitch,roll").split(",") if m)
     spec = FullCarSweepSpec(
         strategies=strategies,
         modes=modes,

@@ -158,3 +158,9 @@ def test_bad_full_car_sweep_arguments_are_one_line(
     assert main(["sweep", "--vehicle", "full", "--count", "2", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "Traceback" not in err[0], err
+
+
+def test_modes_without_the_full_car_are_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["sweep", "--modes", "roll", "--count", "2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--vehicle full" in err[0], err
