@@ -8,17 +8,19 @@ One step, per lane: x' = x + h phi_1(X)(X x + f) with X = A(k, mode) h and f = B
 phi_1 the same degree-(d - 1) Taylor polynomial as the scalar plant's, evaluated by Horner:
 r = w; r = w + X r / n for n = d .. 2; x' = x + r, w = X x + f. Each application of X is
 
-* one product of a constant (22, 14) matrix with the (14, B) states: the matrix without
-  dampers and with every tire in contact (14 rows) and the eight rank-one factors (8 rows: each
-  damper's relative velocity c_i and each tire's t_i), scaled by 1 / n;
-* the lanes' own coefficients on the eight factors, (8, B): k_B,i (Ns/m) and 1.0 where tire i
-  is lifted off (which takes its pull back out);
-* one product of a constant (7, 8) matrix (the factors' directions) added to the rate rows.
+* one product of a constant (18, 14) matrix with the (14, B) states: the matrix without
+  dampers and with every tire in contact (14 rows) and each damper's relative velocity c_i
+  (4 rows), scaled by 1 / n;
+* the dampers: the lanes' k_B,i (Ns/m) times c_i r, then one product of a constant (7, 4)
+  matrix (the dampers' directions) added to the rate rows;
+* only while some lane has a tire lifted off: a (4, 14) product for what those tires no
+  longer pull (t_i r: h c_W / m_W at z_Wi, h k_W / m_W at v_Wi), times 1.0 on the lifted
+  lanes, added to the wheels' rate rows.
 
-So a step is d products of (22, 14) by (14, B) and d of (7, 8) by (8, B) plus elementwise
+So a step is d products of (18, 14) by (14, B) and d of (7, 4) by (4, B) plus elementwise
 work, all of it shared by the lanes. The scalar plant evaluates the same polynomial as a matrix
 (Horner in X, then one product), so the two agree to rounding, not bit for bit (measured in
-tests/unit/rt_plant/test_full_car_batch.py). The damper maps and the output kernel
+tests/unit/rt_plant/test_full_car.py). The damper maps and the output kernel
 (:func:`rt_plant.full_car.full_car_outputs`) are the scalar plant's own, on arrays.
 """
 
@@ -44,8 +46,6 @@ __all__ = ["BatchFullCar"]
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
 
-_N_FACTORS = 8
-
 
 class BatchFullCar:
     """B full cars with shared parameters, stepped at once.
@@ -57,11 +57,13 @@ class BatchFullCar:
 
     __slots__ = (
         "_big",
-        "_coef",
         "_columns",
         "_constants",
+        "_damping",
         "_forcing",
+        "_lift",
         "_lift_gain",
+        "_lifted",
         "_next",
         "_operators",
         "_r",
@@ -97,11 +99,16 @@ class BatchFullCar:
         self.degree = parts.degree
         self.dampers = tuple(damper_map(c, current_resolution_a) for c in self.params.corners)
         self._constants = FullCarConstants.of(self.params)
-        stacked = np.vstack((parts.base[0], parts.c_rows))  # (22, 14)
-        # operators[0]: the first application (unscaled); then n = d .. 2 scaled by 1 / n.
-        self._operators = [np.ascontiguousarray(stacked)]
-        self._operators += [np.ascontiguousarray(stacked / n) for n in range(self.degree, 1, -1)]
-        self._columns = np.ascontiguousarray(parts.b_columns)  # (7, 8)
+        rows = np.vstack((parts.base[0], parts.c_rows[:4]))  # (18, 14)
+        # Per application (the first unscaled, then n = d .. 2 scaled by 1 / n): the matrix
+        # without dampers and with every tire in contact, the dampers' relative velocities
+        # (18 rows), and the lifted tires' rows (4).
+        scales = [1.0] + [1.0 / n for n in range(self.degree, 1, -1)]
+        self._operators = [
+            (np.ascontiguousarray(rows * s), np.ascontiguousarray(parts.c_rows[4:] * s))
+            for s in scales
+        ]
+        self._columns = np.ascontiguousarray(parts.b_columns[:, :4])  # (7, 4)
         self._tire_gain_z = parts.tire_gain_z.reshape(4, 1)
         self._tire_gain_v = parts.tire_gain_v.reshape(4, 1)
         self._lift_gain = parts.lift_gain.reshape(4, 1)
@@ -112,11 +119,13 @@ class BatchFullCar:
         b = batch_size
         self.state: FloatArray = np.zeros((N_STATES, b))
         self._next: FloatArray = np.zeros((N_STATES, b))
-        self._big = np.empty((N_STATES + _N_FACTORS, b))
+        self._big = np.empty((N_STATES + 4, b))
         self._r = np.empty((N_STATES, b))
         self._w = np.empty((N_STATES, b))
         self._tmp = np.empty((N_DOF, b))
-        self._coef = np.zeros((_N_FACTORS, b))
+        self._lift = np.empty((4, b))
+        self._damping = np.zeros((4, b))
+        self._lifted = np.zeros((4, b))
         self._forcing = np.zeros((N_STATES, b))
 
     @property
@@ -148,7 +157,7 @@ class BatchFullCar:
 
     def set_dampers(self, damping_ns_per_m: FloatArray) -> None:
         """The k_B (Ns/m, (4, B)) of the next steps (held over a sensor period)."""
-        self._coef[:4] = damping_ns_per_m
+        self._damping[:] = damping_ns_per_m
 
     def step(
         self,
@@ -159,32 +168,40 @@ class BatchFullCar:
         """Advance every lane one step with the dampers of :meth:`set_dampers`, the tire modes
         ``lifted`` (4, B) (decided at the step start, :meth:`lifted`) and the road at mid-step
         (4, B). ``state`` becomes a new buffer (the caller may keep the old one)."""
-        coef, f = self._coef, self._forcing
-        np.copyto(coef[4:], lifted)
+        f = self._forcing
+        any_lifted = bool(lifted.any())
         road = z0_mid_m * self._tire_gain_z
         road += v0_mid_mps * self._tire_gain_v
-        if lifted.any():  # a lifted tire carries nothing: -F_static instead of the road
+        if any_lifted:  # a lifted tire carries nothing: -F_static instead of the road
             road = np.where(lifted, self._lift_gain, road)
+            np.copyto(self._lifted, lifted)
         f[N_DOF + 3 :] = road
-        self._propagate()
+        self._propagate(any_lifted)
 
-    def _propagate(self) -> None:
-        x, out = self.state, self._next
-        big, r, w, tmp = self._big, self._r, self._w, self._tmp
-        ops, cols, coef = self._operators, self._columns, self._coef
-        factors = big[N_STATES:]
-        np.matmul(ops[0], x, out=big)
-        factors *= coef
-        np.matmul(cols, factors, out=tmp)
-        np.add(big[:N_STATES], self._forcing, out=w)
-        w[N_DOF:] += tmp
+    def _apply(self, op: FloatArray, tires: FloatArray, v: FloatArray, lifted: bool) -> None:
+        """self._big[:14] = X v scaled as ``op`` (one of self._operators)."""
+        big, tmp = self._big, self._tmp
+        dampers, rates = big[N_STATES:], big[N_DOF:N_STATES]
+        np.matmul(op, v, out=big)  # X v without dampers, all tires in contact; c_i v
+        dampers *= self._damping
+        np.matmul(self._columns, dampers, out=tmp)
+        rates += tmp
+        if lifted:  # what the lifted tires no longer pull
+            lift = self._lift
+            np.matmul(tires, v, out=lift)
+            lift *= self._lifted
+            rates[3:] += lift
+
+    def _propagate(self, lifted: bool) -> None:
+        x, out, r, w = self.state, self._next, self._r, self._w
+        xv = self._big[:N_STATES]
+        ops = self._operators
+        self._apply(*ops[0], x, lifted)
+        np.add(xv, self._forcing, out=w)
         r[:] = w
-        for op in ops[1:]:
-            np.matmul(op, r, out=big)
-            factors *= coef
-            np.matmul(cols, factors, out=tmp)
-            np.add(big[:N_STATES], w, out=r)
-            r[N_DOF:] += tmp
+        for op, tires in ops[1:]:
+            self._apply(op, tires, r, lifted)
+            np.add(xv, w, out=r)
         np.add(x, r, out=out)
         self._next = x
         self.state = out
