@@ -18,6 +18,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from collections.abc import Callable, Sequence
@@ -298,6 +299,36 @@ def _fault_changes(
         frame = names.get(key[2], f"0x{key[2]:03X}")
         out.append(ParamRecord(plant_time(t), "fault", f"{kind} {frame}", float(v["FaultAmount"])))
     return out
+
+
+DETECT_FRAMES = 5000
+"""How many frames of a recording :func:`recording_database` looks at (10 s of a loop at
+2 ms is 15000; the loop's frames all appear within its first cycle)."""
+
+
+def recording_database(path: Path, default: BenchDatabase | None = None) -> BenchDatabase:
+    """The DBC a recording speaks: of ``default`` (the quarter car's or $BENCH_DBC) and the
+    full car's two packaged profiles, the one with the most loop frames (id and length; the
+    profiles share ids) among the recording's first DETECT_FRAMES frames; ``default`` on a
+    tie. A recording that cannot be read raises the reader's one-line ConfigError."""
+    from bench.contract.dbc import FULL_CAR_DBC_PATHS
+
+    default = default or load_database()
+    seen: set[tuple[int, int]] = set()
+    frames = iter_log(path)
+    try:
+        for msg in itertools.islice(frames, DETECT_FRAMES):
+            if not (msg.is_error_frame or msg.is_extended_id):
+                seen.add((msg.arbitration_id, len(msg.data)))
+    finally:
+        frames.close()
+    best, best_score = default, -1
+    for db in (default, *(load_database(p) for p in FULL_CAR_DBC_PATHS.values())):
+        loop = [db.db.get_message_by_name(n) for n in db.loop_messages()]
+        score = sum((m.frame_id, m.length) in seen for m in loop)
+        if score > best_score:
+            best, best_score = db, score
+    return best
 
 
 def load_runs(path: Path, db: BenchDatabase | None = None) -> tuple[list[RunSeries], float | None]:

@@ -17,7 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--record`, true values where it has PLANT_TRUTH frames from --publish-truth, sensor "
         "frames otherwise) or a SIL result folder (`bench sil --out`, `bench run`), split it "
         "into strategy segments and write metrics, PNG plots and report.md. A full-car "
-        "recording (--dbc dbc/full_car_fd.dbc or the classic profile) gives one run per corner.",
+        "recording gives one run per corner; without --dbc the profile is read from the "
+        "recording's frames (the quarter car's, or the full car's FD or classic profile).",
     )
     p.add_argument("path", type=Path, metavar="FILE", help="recording, SIL folder or metrics.json")
     p.add_argument(
@@ -38,18 +39,26 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="seconds after a strategy change that metrics skip (1)",
     )
     p.add_argument("--no-plots", action="store_true", help="write no PNG plots")
-    p.add_argument("--dbc", help="DBC file (default: dbc/suspension.dbc or $BENCH_DBC)")
+    p.add_argument(
+        "--dbc",
+        help="DBC file (default: of dbc/suspension.dbc or $BENCH_DBC and the full car's "
+        "profiles, the one whose loop frames the recording holds)",
+    )
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench.analysis.loading import load_runs
+    from bench.analysis.loading import load_runs, recording_database
     from bench.analysis.report import default_report_dir, format_segments, write_report
     from bench.analysis.runs import describe_gaps, gaps
     from bench.contract.dbc import load_database
 
     path: Path = args.path
     db = load_database(args.dbc)
+    if args.dbc is None and path.is_file() and path.suffix.lower() != ".json":
+        db = recording_database(path, db)
+        if db.vehicle == "full":
+            print(f"{path.name}: a full-car recording; reading it with {db.path.name}")
     runs, sil_settle = load_runs(path, db)
     settle = args.settle if args.settle is not None else (sil_settle or 3.0)
     out = args.out or default_report_dir(path)

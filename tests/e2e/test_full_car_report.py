@@ -8,6 +8,8 @@ quarter car's metrics, segments and plots. A real `bench up --vehicle full --pub
 * from the sensor frames alone (the truth frames taken out of the recording), the same
   segments, labelled as sensor values, with the body acceleration over each corner from the
   three accelerometers (the rear-right one included) near the truth;
+* without --dbc the report reads the profile from the recording's frames (FD and classic) and
+  gives the same segments as with it;
 * a full-car recording read with the quarter car's DBC, and an empty one, are one line each."""
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from pathlib import Path
 import can
 import pytest
 
-from bench.contract.dbc import FULL_CAR_DBC_PATHS, load_database
+from bench.contract.dbc import DEFAULT_DBC_PATH, FULL_CAR_DBC_PATHS, load_database
 from bench.sim.full_car_config import FullCarSilConfig
 from bench.sim.full_car_loop import run_full_car_sil
 from tests.e2e.claims import running_bench
@@ -112,10 +114,23 @@ def test_each_corner_from_the_sensors_alone(recording: Path, tmp_path: Path) -> 
             assert got[key] == pytest.approx(want[key], rel=SENSORS_VS_TRUTH_REL), (corner, key)
 
 
+def test_without_dbc_the_profile_is_read_from_the_recording(
+    recording: Path, tmp_path: Path
+) -> None:
+    with_dbc = _report(recording, tmp_path / "with")
+    result = run_bench(["report", str(recording), "--out", str(tmp_path / "auto")], timeout_s=180)
+    assert result.returncode == 0, result.stderr + result.stdout
+    assert "a full-car recording; reading it with full_car_fd.dbc" in result.stdout, result.stdout
+    auto = json.loads((tmp_path / "auto" / "report.json").read_text())["segments"]
+    assert auto == with_dbc
+
+
 def test_a_full_car_recording_with_the_quarter_cars_dbc_and_an_empty_one(
     recording: Path, tmp_path: Path
 ) -> None:
-    quarter = run_bench(["report", str(recording), "--out", str(tmp_path / "q")])
+    quarter = run_bench(
+        ["report", str(recording), "--dbc", str(DEFAULT_DBC_PATH), "--out", str(tmp_path / "q")]
+    )
     one_line_error(quarter, "no plant samples")
     empty = tmp_path / "empty.log"
     empty.write_text("")
@@ -125,7 +140,8 @@ def test_a_full_car_recording_with_the_quarter_cars_dbc_and_an_empty_one(
 
 def test_the_classic_profile_reports_its_four_corners(tmp_path: Path, bus_args: list[str]) -> None:
     """The classic profile's five sensor frames and four truth frames a sample, put back
-    together by counter: the same four runs."""
+    together by counter: the same four runs; without --dbc the report reads the profile from
+    the recording."""
     classic = str(FULL_CAR_DBC_PATHS["classic"])
     log = tmp_path / "run.log"
     result = run_bench(
@@ -133,9 +149,10 @@ def test_the_classic_profile_reports_its_four_corners(tmp_path: Path, bus_args: 
          "--publish-truth", "--record", str(log), "--log-dir", str(tmp_path), *bus_args]
     )  # fmt: skip
     assert result.returncode == 0, result.stderr + result.stdout
-    report = run_bench(["report", str(log), "--dbc", classic, "--no-plots",
-                        "--out", str(tmp_path / "rep")], timeout_s=180)  # fmt: skip
+    report = run_bench(["report", str(log), "--no-plots", "--out", str(tmp_path / "rep")],
+                       timeout_s=180)  # fmt: skip
     assert report.returncode == 0, report.stderr + report.stdout
+    assert "reading it with full_car_classic.dbc" in report.stdout, report.stdout
     sources = "plant truth (PLANT_TRUTH_FL, PLANT_TRUTH_FR, PLANT_TRUTH_RL, PLANT_TRUTH_RR frames)"
     assert report.stdout.count(sources) == 4, report.stdout
     segments = json.loads((tmp_path / "rep" / "report.json").read_text())["segments"]
