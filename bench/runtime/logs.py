@@ -6,7 +6,7 @@ BLFParseError, struct.error, UnicodeDecodeError, zlib.error, ...)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Generator
 from pathlib import Path
 
 import can
@@ -19,7 +19,7 @@ def _reason(exc: BaseException) -> str:
     return text.splitlines()[0] if text else type(exc).__name__
 
 
-def iter_log(path: str | Path) -> Iterator[can.Message]:
+def iter_log(path: str | Path) -> Generator[can.Message, None, None]:
     """The frames of a log in file order; ConfigError (one line) when the file is missing, is
     not a log python-can reads, or breaks off in the middle (it says after how many frames)."""
     p = Path(path)
