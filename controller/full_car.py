@@ -309,7 +309,8 @@ class BatchFullCarController:
             ):
                 raise ConfigError("all cars of a batch need the same controller geometry")
         self.size = b = len(params)
-        self._lanes = BatchController([p.corner(i) for i in range(4) for p in params])
+        corners = {id(p): [p.corner(i) for i in range(4)] for p in params}  # shared by equal cars
+        self._lanes = BatchController([corners[id(p)][i] for i in range(4) for p in params])
         self._corner_m = corner_from_three(first.corner_positions_m, first.sensor_positions_m)
         self._modal_t = modal_from_three(first.sensor_positions_m).tolist()
         self._weights = _distribution(first)

@@ -49,6 +49,8 @@ from rt_plant.sensors import sensor_profile
 __all__ = ["FullCarBatchResult", "FullCarScenario", "run_full_car_sil_batch"]
 
 FloatArray = npt.NDArray[np.float64]
+_CHUNK_PERIODS = 32
+"""Sensor periods per chunk of outputs and metrics (a speed knob; memory 32 div 14 B floats)."""
 
 
 @dataclass(frozen=True)
@@ -169,9 +171,10 @@ class _Block:
         size = len(scenarios)
         self.config, self.schedule, self.size = config, schedule, size
         self.plant = BatchFullCar(size, config.vehicle, schedule.step_s)
-        self.ctrl = BatchFullCarController(
-            [full_car_controller_params(config, schedule, s.strategy) for s in scenarios]
-        )
+        params = {
+            s.strategy: full_car_controller_params(config, schedule, s.strategy) for s in scenarios
+        }
+        self.ctrl = BatchFullCarController([params[s.strategy] for s in scenarios])
         self.ecu = BatchFourChannelEcu(config.ecu_channels(), size)
         q = full_car_quantizers(db)
         on = config.quantize
@@ -193,7 +196,7 @@ class _Block:
         kept = np.flatnonzero(schedule.step_times_s() >= self.config.settle_s)
         kept_from = int(kept[0]) if kept.size else schedule.n_steps
         record = np.empty((schedule.n_steps, N_STATES, size)) if self.keep_states else None
-        period = np.empty((div, N_STATES, size))
+        chunk = _OutputChunk(plant, self.metrics, div, kept_from, self.weighted)
         true_values = np.empty((15, size))
         s0, s1, s2 = BODY_SENSOR_CORNERS
         k_b = plant.damping_ns_per_m(np.zeros((4, size)))
@@ -219,6 +222,7 @@ class _Block:
             k_b = plant.damping_ns_per_m(current)
             plant.set_dampers(k_b)
             lifted = np.array(out.lifted_off)
+            period = chunk.slot()
             for j in range(div):
                 r = row + 2 * j
                 if j:
@@ -227,25 +231,102 @@ class _Block:
                 plant.step(z[r + 1], v[r + 1], lifted)
             if record is not None:
                 record[n : n + div] = period
-            if n + div > kept_from or self.weighted:  # the weighting filter runs from t = 0
-                rs = slice(row, row + 2 * div, 2)
-                outs = _period_outputs(plant, period, k_b, z[rs], v[rs])
-                self.metrics.add(outs, current, max(kept_from - n, 0))
+            rs = slice(row, row + 2 * div, 2)
+            chunk.add(n, k_b, current, z[rs], v[rs])
+        chunk.flush()
         states = None if record is None else record.transpose(2, 0, 1)
         return self.metrics.result(), states
 
 
-def _period_outputs(
-    plant: BatchFullCar, period: FloatArray, k_b: FloatArray, z: FloatArray, v: FloatArray
-) -> FullCarOutputs:
-    """The outputs at the period's step starts (arrays (div, B)) with the period's dampers."""
-    return full_car_outputs(
-        plant.constants,
-        [period[:, r] for r in range(N_DOF)],
-        [period[:, N_DOF + r] for r in range(N_DOF)],
-        list(k_b),
-        [z[:, i] for i in range(4)],
-        [v[:, i] for i in range(4)],
+class _OutputChunk:
+    """The plant's outputs at every step start and the metrics of them, computed a chunk of
+    sensor periods at a time (fewer and larger array operations than one period at a time):
+    per period the caller fills :meth:`slot` with the states at its steps and passes the
+    period's dampers, currents and road to :meth:`add`; :meth:`flush` after the last period."""
+
+    def __init__(
+        self,
+        plant: BatchFullCar,
+        metrics: RunningFullCarMetrics,
+        div: int,
+        kept_from: int,
+        weighted: bool,
+        periods: int = _CHUNK_PERIODS,
+    ) -> None:
+        size = plant.batch_size
+        self.plant, self.metrics, self.div = plant, metrics, div
+        self.kept_from, self.weighted = kept_from, weighted
+        self.states = np.empty((periods, div, N_STATES, size))
+        self.dampers = np.empty((periods, 1, 4, size))
+        self.currents = np.empty((periods, 1, 4, size))
+        self.roads: tuple[FloatArray, FloatArray] | None = None  # (periods, div, 4, 1 or B)
+        self.count = 0
+        self.first_step = 0
+
+    def slot(self) -> FloatArray:
+        """The (div, 14, B) buffer of the next period's states."""
+        slot: FloatArray = self.states[self.count]
+        return slot
+
+    def add(
+        self, step: int, k_b: FloatArray, current: FloatArray, z: FloatArray, v: FloatArray
+    ) -> None:
+        """The period from plant step ``step`` is in its slot: its k_B and currents (4, B) and
+        the road at its step starts (div, 4, 1 or B)."""
+        if self.roads is None:
+            self.roads = (
+                np.empty((len(self.states), *z.shape)),
+                np.empty((len(self.states), *v.shape)),
+            )
+        if self.count == 0:
+            self.first_step = step
+        i = self.count
+        self.dampers[i, 0] = k_b
+        self.currents[i, 0] = current
+        self.roads[0][i] = z
+        self.roads[1][i] = v
+        self.count += 1
+        if self.count == len(self.states):
+            self.flush()
+
+    def flush(self) -> None:
+        """The outputs and metrics of the periods held (the weighting filter runs from t = 0,
+        the other figures from the settle time)."""
+        n, self.count = self.count, 0
+        last_step = self.first_step + n * self.div
+        if n == 0 or self.roads is None or (last_step <= self.kept_from and not self.weighted):
+            return
+        states, k, (z, v) = self.states[:n], self.dampers[:n], self.roads
+        out = full_car_outputs(
+            self.plant.constants,
+            [states[:, :, r] for r in range(N_DOF)],
+            [states[:, :, N_DOF + r] for r in range(N_DOF)],
+            [k[:, :, i] for i in range(4)],
+            [z[:n, :, i] for i in range(4)],
+            [v[:n, :, i] for i in range(4)],
+        )
+        rows = n * self.div
+        current = np.broadcast_to(self.currents[:n], (n, self.div, 4, self.plant.batch_size))
+        self.metrics.add(
+            _rows(out, rows), current.reshape(rows, 4, -1), max(self.kept_from - self.first_step, 0)
+        )
+
+
+def _rows(out: FullCarOutputs, rows: int) -> FullCarOutputs:
+    """Outputs of shape (periods, div, B) as (rows, B)."""
+
+    def flat(values: list[FloatArray]) -> list[FloatArray]:
+        return [np.reshape(a, (rows, -1)) for a in values]
+
+    heave, pitch, roll = flat(list(out.body_accel))
+    return FullCarOutputs(
+        (heave, pitch, roll),
+        flat(out.wheel_accel),
+        flat(out.wheel_load),
+        flat(out.spring_travel),
+        flat(out.relative_velocity),
+        flat(out.lifted_off),
+        flat(out.corner_accel),
     )
 
 

@@ -100,8 +100,8 @@ def _rms(x: FloatArray) -> float:
 
 
 class RunningFullCarMetrics:
-    """:func:`full_car_metrics` over B cars as running sums, memory O(B); fed once per sensor
-    period with the outputs at its plant steps (arrays (div, B))."""
+    """:func:`full_car_metrics` over B cars as running sums, memory O(B); fed with the outputs
+    at consecutive plant steps (arrays (n, B), e.g. a sensor period's or several periods')."""
 
     def __init__(
         self,
@@ -128,8 +128,9 @@ class RunningFullCarMetrics:
             self._zi = np.zeros((weighting.shape[0], 2, 5, b))
 
     def add(self, out: FullCarOutputs, current_a: FloatArray, first_row: int) -> None:
-        """One period's outputs (each (div, B)) with the period's currents (4, B); rows before
-        ``first_row`` only feed the weighting filter (they lie before the settle time)."""
+        """Outputs at n consecutive plant steps (each (n, B)) with the currents in force at each
+        (n, 4, B); rows before ``first_row`` only feed the weighting filter (they lie before the
+        settle time)."""
         r = slice(first_row, None)
         if self._weighting is not None:
             from scipy.signal import sosfilt
@@ -156,7 +157,7 @@ class RunningFullCarMetrics:
             self._travel2[i] += np.einsum("kj,kj->j", travel, travel)
             np.maximum(self._travel_max[i], travel.max(axis=0), out=self._travel_max[i])
             np.minimum(self._travel_min[i], travel.min(axis=0), out=self._travel_min[i])
-        self._hard += kept * (current_a < HARD_SHARE_THRESHOLD_A)
+        self._hard += (current_a[r] < HARD_SHARE_THRESHOLD_A).sum(axis=0)
         self.count += kept
 
     def result(self) -> list[FullCarMetrics]:
