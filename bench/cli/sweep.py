@@ -142,7 +142,11 @@ def run(args: argparse.Namespace) -> int:
 
 def say(text: str) -> None:
     """Print prose wrapped to 100 columns."""
-    print(textwrap.fill(text, width=100, subsequent_indent="  "))
+    print(
+        textwrap.fill(
+            text, width=100, subsequent_indent="  ", break_long_words=False, break_on_hyphens=False
+        )
+    )
 
 
 def _run_full_car(args: argparse.Namespace, strategies: tuple[str, ...]) -> int:
@@ -186,5 +190,5 @@ def _run_full_car(args: argparse.Namespace, strategies: tuple[str, ...]) -> int:
         "dynamic wheel load per m/s of road velocity above 4 Hz"
     )
     files = write_full_car_sweep(result, args.out, plots=not args.no_plots)
-    print(f"{time.perf_counter() - t0:.1f} s; wrote {len(files)} files to {args.out}/")
+    say(f"{time.perf_counter() - t0:.1f} s; wrote {len(files)} files to {args.out}/")
     return 0

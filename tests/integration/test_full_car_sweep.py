@@ -135,7 +135,7 @@ def test_bench_sweep_full_car_cli_writes_csv_json_and_plot(
     assert code == 0
     text = capsys.readouterr().out
     assert "full car" in text and "skyhook_modal" in text
-    assert max(len(line) for line in text.splitlines()) <= 100
+    assert max(len(line) for line in text.splitlines() if str(out) not in line) <= 100
     assert (out / "transmissibility.png").stat().st_size > 0
     rows = (out / "sweep.csv").read_text().splitlines()
     assert rows[0].startswith("mode,strategy,frequency_hz") and len(rows) == 1 + 2 * 2 * 5
