@@ -20,8 +20,9 @@ r = w; r = w + X r / n for n = d .. 2; x' = x + r, w = X x + f. Each application
 So a step is d products of (18, 14) by (14, B) and d of (7, 4) by (4, B) plus elementwise
 work, all of it shared by the lanes. The scalar plant evaluates the same polynomial as a matrix
 (Horner in X, then one product), so the two agree to rounding, not bit for bit (measured in
-tests/unit/rt_plant/test_full_car.py). The damper maps and the output kernel
-(:func:`rt_plant.full_car.full_car_outputs`) are the scalar plant's own, on arrays.
+tests/unit/rt_plant/test_full_car.py). The damper maps are the scalar plant's own, on arrays;
+the outputs are :func:`rt_plant.full_car.full_car_outputs`'s formulas as products over the
+four corners (:mod:`rt_plant.full_car_batch_outputs`), to rounding too.
 """
 
 from __future__ import annotations
@@ -36,8 +37,8 @@ from rt_plant.full_car import (
     FullCarConstants,
     FullCarOutputs,
     FullCarParams,
-    full_car_outputs,
 )
+from rt_plant.full_car_batch_outputs import BatchOutputKernel
 from rt_plant.full_car_zoh import zoh_parts
 from rt_plant.model import check_step, damper_map
 
@@ -77,6 +78,7 @@ class BatchFullCar:
         "batch_size",
         "dampers",
         "degree",
+        "output_kernel",
         "params",
         "state",
         "step_s",
@@ -99,6 +101,7 @@ class BatchFullCar:
         self.degree = parts.degree
         self.dampers = tuple(damper_map(c, current_resolution_a) for c in self.params.corners)
         self._constants = FullCarConstants.of(self.params)
+        self.output_kernel = BatchOutputKernel(self._constants)
         rows = np.vstack((parts.base[0], parts.c_rows[:4]))  # (18, 14)
         # Per application (the first unscaled, then n = d .. 2 scaled by 1 / n): the matrix
         # without dampers and with every tire in contact, the dampers' relative velocities
@@ -141,6 +144,8 @@ class BatchFullCar:
         """k_B (Ns/m) per corner and lane, (4, B), for valve currents (A) (4, B): each
         corner's damper map (DamperMap.damping_at), as the scalar plant."""
         currents = np.asarray(currents_a, dtype=np.float64)
+        if len(currents) == 4 and all(d is self.dampers[0] for d in self.dampers):
+            return self.dampers[0].damping_at(currents)  # one map for the four (shared)
         return np.stack([d.damping_at(currents[i]) for i, d in enumerate(self.dampers)])
 
     def lifted(self, z0_m: FloatArray, v0_mps: FloatArray) -> npt.NDArray[np.bool_]:
@@ -212,14 +217,6 @@ class BatchFullCar:
         z0_m: FloatArray,
         v0_mps: FloatArray,
     ) -> FullCarOutputs:
-        """:func:`rt_plant.full_car.full_car_outputs` per lane (arrays of shape (B,)), for
-        k_B (4, B) and the road (4, B or 1) now."""
-        x = self.state
-        return full_car_outputs(
-            self._constants,
-            list(x[:N_DOF]),
-            list(x[N_DOF:]),
-            list(damping_ns_per_m),
-            list(z0_m),
-            list(v0_mps),
-        )
+        """The outputs per lane now (arrays of shape (B,), :class:`BatchOutputKernel`), for
+        k_B (4, B) and the road (4, B or 1)."""
+        return self.output_kernel(self.state, damping_ns_per_m, z0_m, v0_mps)

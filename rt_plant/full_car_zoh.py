@@ -15,12 +15,11 @@ from a bound (below), and the cost is kept down by the structure:
 
 Two evaluations, one per use:
 
-* :class:`StepMatrices` (one vehicle, the scalar plant): phi_1(X) by Paterson-Stockmeyer (the
-  powers X^2..X^4 once, then two Horner steps in X^4 whose coefficient blocks are one product
-  each with constant coefficient matrices): 9 matrix products of 14 x 14 per new tuple, then
-  two matrix-vector products per period of two plant steps. Deterministic: the same tuple gives
-  the same bits every time (cached, and recomputed alike).
-* :func:`propagate_batch` (B vehicles, the batch plant): the action of the same degree-12
+* :class:`StepMatrices` (one vehicle, the scalar plant): phi_1(X) by Horner in X (degree
+  d - 1: d - 2 products of 14 x 14), then one product with [X | h B]: 11 matrix products per
+  new tuple at d = 12, then two matrix-vector products per period of two plant steps.
+  Deterministic: the same tuple gives the same bits every time (cached, and recomputed alike).
+* :class:`rt_plant.full_car_batch.BatchFullCar` (B vehicles): the action of the same degree-12
   Taylor polynomial on the augmented state, by Horner over the lanes, x + h phi_1(X)(A x + B u),
   each Horner step one product with a constant (18, 14) matrix over all B lanes, the dampers
   as a (4, B) product. No per-vehicle matrix is ever formed.

@@ -8,8 +8,9 @@ A scenario is a strategy (or four, one per corner), a wheel road and a sensor-no
 Agreement with :func:`bench.sim.full_car_loop.run_full_car_sil`: the sensors, the controller
 and the ECU are bit-for-bit twins of the scalar cores; the plant evaluates the same Taylor
 polynomial as the action on the lanes' states instead of as a matrix (rt_plant.full_car_batch),
-so its states agree with the scalar plant's to rounding (about 1e-15 relative per step), and the
-road comes from ``WheelRoads.samples`` (within 1e-12 m of ``sample``). In closed loop a rounding
+and its outputs by products over the four corners, so its states and outputs agree with the
+scalar plant's to rounding (about 1e-15 relative per step), and the road comes from
+``WheelRoads.samples`` (within 1e-12 m of ``sample``). In closed loop a rounding
 difference can flip an on-off decision whose argument is within rounding of zero, so series
 may part after such a flip; the metrics agree to a fraction of a per cent (measured in
 tests/unit/sim/test_full_car_sil.py).
@@ -40,7 +41,7 @@ from bench.sim.full_car_metrics import FullCarMetrics, RunningFullCarMetrics
 from controller.batch import BatchIdealState
 from controller.full_car import BatchFullCarController
 from ecu_sim.four_channel import BatchFourChannelEcu
-from rt_plant.full_car import N_DOF, N_STATES, FullCarOutputs, full_car_outputs
+from rt_plant.full_car import N_DOF, N_STATES, FullCarOutputs
 from rt_plant.full_car_batch import BatchFullCar
 from rt_plant.full_car_sensors import BODY_SENSOR_CORNERS, BatchFullCarSensorBank
 from rt_plant.road_wheels import WheelRoads, make_wheel_roads
@@ -49,8 +50,9 @@ from rt_plant.sensors import sensor_profile
 __all__ = ["FullCarBatchResult", "FullCarScenario", "run_full_car_sil_batch"]
 
 FloatArray = npt.NDArray[np.float64]
-_CHUNK_PERIODS = 32
-"""Sensor periods per chunk of outputs and metrics (a speed knob; memory 32 div 14 B floats)."""
+_CHUNK_LANE_STEPS = 8192
+"""About this many lane-steps (plant steps times cars) per chunk of outputs and metrics: a
+speed knob (a chunk's arrays should stay in the cache), the results do not depend on it."""
 
 
 @dataclass(frozen=True)
@@ -251,13 +253,13 @@ class _OutputChunk:
         div: int,
         kept_from: int,
         weighted: bool,
-        periods: int = _CHUNK_PERIODS,
     ) -> None:
         size = plant.batch_size
+        periods = max(1, min(64, _CHUNK_LANE_STEPS // (div * size)))
         self.plant, self.metrics, self.div = plant, metrics, div
         self.kept_from, self.weighted = kept_from, weighted
         self.states = np.empty((periods, div, N_STATES, size))
-        self.dampers = np.empty((periods, 1, 4, size))
+        self.dampers = np.empty((periods, div, 4, size))
         self.currents = np.empty((periods, 1, 4, size))
         self.roads: tuple[FloatArray, FloatArray] | None = None  # (periods, div, 4, 1 or B)
         self.count = 0
@@ -281,7 +283,7 @@ class _OutputChunk:
         if self.count == 0:
             self.first_step = step
         i = self.count
-        self.dampers[i, 0] = k_b
+        self.dampers[i] = k_b
         self.currents[i, 0] = current
         self.roads[0][i] = z
         self.roads[1][i] = v
@@ -296,38 +298,18 @@ class _OutputChunk:
         last_step = self.first_step + n * self.div
         if n == 0 or self.roads is None or (last_step <= self.kept_from and not self.weighted):
             return
-        states, k, (z, v) = self.states[:n], self.dampers[:n], self.roads
-        out = full_car_outputs(
-            self.plant.constants,
-            [states[:, :, r] for r in range(N_DOF)],
-            [states[:, :, N_DOF + r] for r in range(N_DOF)],
-            [k[:, :, i] for i in range(4)],
-            [z[:n, :, i] for i in range(4)],
-            [v[:n, :, i] for i in range(4)],
+        rows, size = n * self.div, self.plant.batch_size
+        z, v = (r[:n].reshape(rows, 4, -1) for r in self.roads)
+        out = self.plant.output_kernel(
+            self.states[:n].reshape(rows, N_STATES, size),
+            self.dampers[:n].reshape(rows, 4, size),
+            z,
+            v,
         )
-        rows = n * self.div
-        current = np.broadcast_to(self.currents[:n], (n, self.div, 4, self.plant.batch_size))
+        current = np.broadcast_to(self.currents[:n], (n, self.div, 4, size))
         self.metrics.add(
-            _rows(out, rows), current.reshape(rows, 4, -1), max(self.kept_from - self.first_step, 0)
+            out, current.reshape(rows, 4, size), max(self.kept_from - self.first_step, 0)
         )
-
-
-def _rows(out: FullCarOutputs, rows: int) -> FullCarOutputs:
-    """Outputs of shape (periods, div, B) as (rows, B)."""
-
-    def flat(values: list[FloatArray]) -> list[FloatArray]:
-        return [np.reshape(a, (rows, -1)) for a in values]
-
-    heave, pitch, roll = flat(list(out.body_accel))
-    return FullCarOutputs(
-        (heave, pitch, roll),
-        flat(out.wheel_accel),
-        flat(out.wheel_load),
-        flat(out.spring_travel),
-        flat(out.relative_velocity),
-        flat(out.lifted_off),
-        flat(out.corner_accel),
-    )
 
 
 def _ideal(

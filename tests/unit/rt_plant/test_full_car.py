@@ -13,8 +13,9 @@ from scipy.linalg import eig, expm
 
 from bench.contract import vehicle
 from bench.contract.errors import ConfigError
-from rt_plant.full_car import FullCarParams, continuous_matrices
+from rt_plant.full_car import FullCarConstants, FullCarParams, continuous_matrices, full_car_outputs
 from rt_plant.full_car_batch import BatchFullCar
+from rt_plant.full_car_batch_outputs import BatchOutputKernel
 from rt_plant.full_car_zoh import MODES, FullCar, StepMatrices, zoh_parts
 from rt_plant.model import QuarterCar, QuarterCarParams
 
@@ -278,6 +279,27 @@ def test_batch_agrees_with_scalar_to_rounding_with_lift_off() -> None:
         worst = max(worst, float(np.abs(xs - batch.state).max() / np.abs(xs).max()))
     assert any_lifted
     assert worst <= 1e-13
+
+
+def test_batch_outputs_agree_with_the_kernel_to_rounding() -> None:
+    p = FullCarParams(anti_roll_front_n_per_m=20000.0, anti_roll_rear_n_per_m=5000.0)
+    c = FullCarConstants.of(p)
+    rng = np.random.default_rng(1)
+    x = rng.normal(0.0, 0.03, (3, 14, 50))  # (steps, states, lanes); a third of tires off
+    k = rng.uniform(1000.0, 6000.0, (3, 4, 50))
+    z, v = rng.normal(0.0, 0.05, (3, 4, 1)), rng.normal(0.0, 0.5, (3, 4, 50))
+    mine = BatchOutputKernel(c)(x, k, z, v)
+    rows = [list(a) for a in (x.transpose(1, 0, 2), k.transpose(1, 0, 2))]
+    theirs = full_car_outputs(c, rows[0][:7], rows[0][7:], rows[1], list(z[:, :, 0].T[:, :, None]),
+                              list(v.transpose(1, 0, 2)))  # fmt: skip
+    assert 0.1 < np.mean(theirs.lifted_off) < 0.9
+    for name in theirs._fields:
+        for a, b in zip(getattr(mine, name), getattr(theirs, name), strict=True):
+            b = np.broadcast_to(b, a.shape)
+            if name == "lifted_off":
+                assert np.array_equal(a, b)
+            else:
+                assert np.abs(a - b).max() <= 4e-15 * np.abs(b).max(), name
 
 
 @pytest.mark.parametrize(
