@@ -123,8 +123,8 @@ def _full_car(duration_s: float, batch_s: float, repeats: int) -> dict[str, obje
     scalar_cpu: dict[str, float] = {}
     for strategy in FULL_STRATEGIES:
         wall, cpu = _timed(functools.partial(run_full_car_sil, config, strategy, db), repeats)
-        scalar[strategy] = (config.duration_s + config.settle_s) / wall
-        scalar_cpu[strategy] = (config.duration_s + config.settle_s) / cpu
+        scalar[strategy] = config.duration_s / wall  # settle_s lies inside duration_s
+        scalar_cpu[strategy] = config.duration_s / cpu
     bconfig = FullCarSilConfig(duration_s=batch_s, settle_s=0.0)
     n_steps = round(batch_s / bconfig.plant_step_s)
     batch: dict[str, float] = {}
