@@ -292,6 +292,15 @@ def modal_combination(
     return tuple(out)
 
 
+def _combine_rows(matrix: FloatArray, v0: FloatArray, v1: FloatArray, v2: FloatArray) -> FloatArray:
+    """(n, B): row i is matrix[i] times (v0, v1, v2) (each (B,)), summed in that order: element
+    for element the arithmetic of :func:`modal_combination` (bit for bit)."""
+    out: FloatArray = matrix[:, 0:1] * v0
+    out += matrix[:, 1:2] * v1
+    out += matrix[:, 2:3] * v2
+    return out
+
+
 class BatchFullCarController:
     """B full-car controllers: sensors (15, B) in, duties (4, B) out; car b equals
     :class:`FullCarController` with ``params[b]`` bit for bit. Shared by all cars (ConfigError
@@ -312,8 +321,8 @@ class BatchFullCarController:
         corners = {id(p): [p.corner(i) for i in range(4)] for p in params}  # shared by equal cars
         self._lanes = BatchController([corners[id(p)][i] for i in range(4) for p in params])
         self._corner_m = corner_from_three(first.corner_positions_m, first.sensor_positions_m)
-        self._modal_t = modal_from_three(first.sensor_positions_m).tolist()
-        self._weights = _distribution(first)
+        self._modal_t = modal_from_three(first.sensor_positions_m)
+        self._weights = np.array(_distribution(first))  # (4, 3)
         modal = np.array([[s == MODAL_SKYHOOK for s in p.strategies] for p in params]).T
         self._modal = modal  # (4, B)
         self._any_modal = bool(modal.any())
@@ -340,13 +349,7 @@ class BatchFullCarController:
         """One sample (15, B); the duties (4, B). ``ideal``: per-corner truths as one
         BatchIdealState of (4 B,) lanes (corner-major) and the modal velocities (3, B)."""
         a = measured[0:3]
-        m = self._corner_m
-        acc = np.empty((4, self.size))
-        for i in range(4):
-            row = m[i, 0] * a[0]
-            row += m[i, 1] * a[1]
-            row += m[i, 2] * a[2]
-            acc[i] = row
+        acc = _combine_rows(self._corner_m, a[0], a[1], a[2])
         duty = self._lanes.step(
             acc.reshape(-1),
             measured[3:7].reshape(-1),
@@ -358,16 +361,13 @@ class BatchFullCarController:
             self.modal_velocity = ideal[1]
         else:
             v = self._body.update(a)
-            self.modal_velocity = np.array(modal_combination(self._modal_t, v[0], v[1], v[2]))
+            self.modal_velocity = _combine_rows(self._modal_t, v[0], v[1], v[2])
         if self._any_modal:
             if ideal is None:
                 v_rel = self._rel.update(measured[7:11].copy())
             else:
                 v_rel = np.asarray(ideal[0].relative_velocity_mps).reshape(4, self.size)
-            for i in range(4):
-                lanes = self._modal[i]
-                if lanes.any():
-                    v_sky = modal_combination([self._weights[i]], *self.modal_velocity)[0]
-                    sky = law.skyhook(v_sky, v_rel[i], self._deadband)
-                    duty[i] = np.where(lanes, sky, duty[i])
+            v_sky = _combine_rows(self._weights, *self.modal_velocity)
+            sky = law.skyhook(v_sky, v_rel, self._deadband)
+            duty = np.where(self._modal, sky, duty)
         return duty

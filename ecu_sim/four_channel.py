@@ -84,7 +84,9 @@ class BatchFourChannelEcu:
         groups: dict[EcuParams, list[int]] = {}
         for i, p in enumerate(chans):
             groups.setdefault(p, []).append(i)
-        self._groups = [(rows, BatchEcu(p, len(rows) * batch_size)) for p, rows in groups.items()]
+        self._groups = [
+            (_rows(rows), BatchEcu(p, len(rows) * batch_size)) for p, rows in groups.items()
+        ]
         self.current_a: FloatArray = np.zeros((N_CHANNELS, batch_size))
 
     def reset(self) -> None:
@@ -98,7 +100,7 @@ class BatchFourChannelEcu:
         """Fail-safe entries by command timeout per channel and car, (4, B)."""
         out = np.zeros((N_CHANNELS, self.batch_size), dtype=np.int64)
         for rows, ecu in self._groups:
-            out[rows] = ecu.timeouts.reshape(len(rows), -1)
+            out[rows] = ecu.timeouts.reshape(-1, self.batch_size)
         return out
 
     def step(self, duty_pct: npt.ArrayLike | None) -> FloatArray:
@@ -107,6 +109,14 @@ class BatchFourChannelEcu:
         duties = None if duty_pct is None else np.asarray(duty_pct, dtype=np.float64)
         for rows, ecu in self._groups:
             lane_duty = None if duties is None else duties[rows].reshape(-1)
-            out[rows] = ecu.step(lane_duty).reshape(len(rows), -1)
+            out[rows] = ecu.step(lane_duty).reshape(-1, self.batch_size)
         self.current_a = out
         return out
+
+
+def _rows(rows: list[int]) -> slice | list[int]:
+    """A group's channels as a slice when they are consecutive (a view, not a copy, of the
+    duties' rows), else the list."""
+    if rows == list(range(rows[0], rows[-1] + 1)):
+        return slice(rows[0], rows[-1] + 1)
+    return rows
