@@ -6,20 +6,22 @@ vehicle and period).
 
 One step, per lane: x' = x + h phi_1(X)(X x + f) with X = A(k, mode) h and f = B u h, and
 phi_1 the same degree-(d - 1) Taylor polynomial as the scalar plant's, evaluated by Horner:
-r = w; r = w + X r / n for n = d .. 2; x' = x + r, w = X x + f. Each application of X is
+r = w; r = w + X r / n for n = d .. 2; x' = x + r, w = X x + f.
 
-* one product of a constant (18, 14) matrix with the (14, B) states: the matrix without
-  dampers and with every tire in contact (14 rows) and each damper's relative velocity c_i
-  (4 rows), scaled by 1 / n;
-* the dampers: the lanes' k_B,i (Ns/m) times c_i r, then one product of a constant (7, 4)
-  matrix (the dampers' directions) added to the rate rows;
-* only while some lane has a tire lifted off: a (4, 14) product for what those tires no
-  longer pull (t_i r: h c_W / m_W at z_Wi, h k_W / m_W at v_Wi), times 1.0 on the lifted
-  lanes, added to the wheels' rate rows.
+X is the matrix without dampers and with every tire in contact, A_0 h, plus rank-one terms on
+the rate rows: sum_i k_B,i b_i c_i^T (c_i r is corner i's relative velocity, b_i the damper
+force's direction) and, for each tire lifted off, e_i t_i^T (what that tire no longer pulls:
+t_i r = h c_W / m_W z_Wi + h k_W / m_W v_Wi, added to wheel i's rate). So Horner carries each
+vector as an augmented one, [r; p; q] standing for r + sum_i p_i b_i + sum_i q_i e_i: one
+application of X is then one product of a constant matrix [A_0 h; C; T] [I | b | e] (scaled by
+1 / n) with the (22, B) augmented vectors, after which the lanes' own coefficients scale the
+factor rows (p = k_B times c r, q = 1.0 on the lifted lanes times t r). While no tire is lifted
+off, the q rows are dropped: (18, 18) by (18, B). At the end one (7, 8) product expands the
+factors into the rate rows.
 
-So a step is d products of (18, 14) by (14, B) and d of (7, 4) by (4, B) plus elementwise
-work, all of it shared by the lanes. The scalar plant evaluates the same polynomial as a matrix
-(Horner in X, then one product), so the two agree to rounding, not bit for bit (measured in
+So a step is d products of (18, 18) (or (22, 22)) by (18 or 22, B) plus elementwise work, all
+of it shared by the lanes. The scalar plant evaluates the same polynomial as a matrix (Horner
+in X, then one product), so the two agree to rounding, not bit for bit (measured in
 tests/unit/rt_plant/test_full_car.py). The damper maps are the scalar plant's own, on arrays;
 the outputs are :func:`rt_plant.full_car.full_car_outputs`'s formulas as products over the
 four corners (:mod:`rt_plant.full_car_batch_outputs`), to rounding too.
@@ -61,8 +63,8 @@ class BatchFullCar:
         "_columns",
         "_constants",
         "_damping",
+        "_first",
         "_forcing",
-        "_lift",
         "_lift_gain",
         "_lifted",
         "_next",
@@ -102,16 +104,17 @@ class BatchFullCar:
         self.dampers = tuple(damper_map(c, current_resolution_a) for c in self.params.corners)
         self._constants = FullCarConstants.of(self.params)
         self.output_kernel = BatchOutputKernel(self._constants)
-        rows = np.vstack((parts.base[0], parts.c_rows[:4]))  # (18, 14)
-        # Per application (the first unscaled, then n = d .. 2 scaled by 1 / n): the matrix
-        # without dampers and with every tire in contact, the dampers' relative velocities
-        # (18 rows), and the lifted tires' rows (4).
-        scales = [1.0] + [1.0 / n for n in range(self.degree, 1, -1)]
+        directions = np.zeros((N_STATES, 8))  # b_i and e_i on the rate rows
+        directions[N_DOF:] = parts.b_columns
+        rows = np.vstack((parts.base[0], parts.c_rows))  # (22, 14): A_0 h, c_i, t_i
+        augmented = np.hstack((rows, rows @ directions))  # (22, 22), module docstring
+        # Per application: the first unscaled on the plain state, then n = d .. 2 scaled.
+        self._first = (np.ascontiguousarray(rows[:18]), np.ascontiguousarray(rows))
         self._operators = [
-            (np.ascontiguousarray(rows * s), np.ascontiguousarray(parts.c_rows[4:] * s))
-            for s in scales
+            (np.ascontiguousarray(augmented[:18, :18] / n), np.ascontiguousarray(augmented / n))
+            for n in range(self.degree, 1, -1)
         ]
-        self._columns = np.ascontiguousarray(parts.b_columns[:, :4])  # (7, 4)
+        self._columns = np.ascontiguousarray(parts.b_columns)  # (7, 8)
         self._tire_gain_z = parts.tire_gain_z.reshape(4, 1)
         self._tire_gain_v = parts.tire_gain_v.reshape(4, 1)
         self._lift_gain = parts.lift_gain.reshape(4, 1)
@@ -122,11 +125,10 @@ class BatchFullCar:
         b = batch_size
         self.state: FloatArray = np.zeros((N_STATES, b))
         self._next: FloatArray = np.zeros((N_STATES, b))
-        self._big = np.empty((N_STATES + 4, b))
-        self._r = np.empty((N_STATES, b))
-        self._w = np.empty((N_STATES, b))
+        self._big = np.empty((N_STATES + 8, b))
+        self._r = np.empty((N_STATES + 8, b))
+        self._w = np.empty((N_STATES + 8, b))
         self._tmp = np.empty((N_DOF, b))
-        self._lift = np.empty((4, b))
         self._damping = np.zeros((4, b))
         self._lifted = np.zeros((4, b))
         self._forcing = np.zeros((N_STATES, b))
@@ -183,31 +185,27 @@ class BatchFullCar:
         f[N_DOF + 3 :] = road
         self._propagate(any_lifted)
 
-    def _apply(self, op: FloatArray, tires: FloatArray, v: FloatArray, lifted: bool) -> None:
-        """self._big[:14] = X v scaled as ``op`` (one of self._operators)."""
-        big, tmp = self._big, self._tmp
-        dampers, rates = big[N_STATES:], big[N_DOF:N_STATES]
-        np.matmul(op, v, out=big)  # X v without dampers, all tires in contact; c_i v
-        dampers *= self._damping
-        np.matmul(self._columns, dampers, out=tmp)
-        rates += tmp
-        if lifted:  # what the lifted tires no longer pull
-            lift = self._lift
-            np.matmul(tires, v, out=lift)
-            lift *= self._lifted
-            rates[3:] += lift
+    def _factors(self, v: FloatArray, lifted: bool) -> None:
+        """The lanes' coefficients on the factor rows of an augmented vector (22 or 18, B)."""
+        v[N_STATES : N_STATES + 4] *= self._damping
+        if lifted:
+            v[N_STATES + 4 :] *= self._lifted
 
     def _propagate(self, lifted: bool) -> None:
-        x, out, r, w = self.state, self._next, self._r, self._w
-        xv = self._big[:N_STATES]
-        ops = self._operators
-        self._apply(*ops[0], x, lifted)
-        np.add(xv, self._forcing, out=w)
+        n = N_STATES + (8 if lifted else 4)
+        x, out = self.state, self._next
+        big, r, w = self._big[:n], self._r[:n], self._w[:n]
+        np.matmul(self._first[lifted], x, out=w)
+        self._factors(w, lifted)
+        w[:N_STATES] += self._forcing
         r[:] = w
-        for op, tires in ops[1:]:
-            self._apply(op, tires, r, lifted)
-            np.add(xv, w, out=r)
-        np.add(x, r, out=out)
+        for ops in self._operators:
+            np.matmul(ops[lifted], r, out=big)
+            self._factors(big, lifted)
+            np.add(big, w, out=r)
+        np.matmul(self._columns[:, : n - N_STATES], r[N_STATES:], out=self._tmp)
+        np.add(x, r[:N_STATES], out=out)
+        out[N_DOF:] += self._tmp
         self._next = x
         self.state = out
 
