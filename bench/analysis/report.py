@@ -48,21 +48,34 @@ def default_report_dir(path: Path) -> Path:
     return path.with_name(path.name.replace(".", "-") + "-report")
 
 
+TABLE_KEYS = ("body_accel_rms_mps2", "body_accel_wk_rms_mps2", "wheel_load_std_n",
+              "wheel_load_min_n", "liftoff_share", "spring_travel_rms_m", "hard_share",
+              "failsafe_share")  # fmt: skip
+SHORT_TITLES = {"body_accel_rms_mps2": "a_B rms", "body_accel_wk_rms_mps2": "a_B Wk",
+                "wheel_load_std_n": "F_z std", "wheel_load_min_n": "F_z min",
+                "liftoff_share": "lift-off", "spring_travel_rms_m": "travel",
+                "hard_share": "hard", "failsafe_share": "failsafe"}  # fmt: skip
+"""The table's column titles (8 characters at most; units on the line below)."""
+
+
 def format_segments(segs: Sequence[Segment]) -> str:
-    """A plain-text table, one row per segment."""
-    keys = ("body_accel_rms_mps2", "body_accel_wk_rms_mps2", "wheel_load_std_n",
-            "wheel_load_min_n", "liftoff_share", "spring_travel_rms_m", "hard_share",
-            "failsafe_share")  # fmt: skip
-    head = f"{'#':>2} {'strategy':<16}{'window s':>13}" + "".join(
-        f"{METRIC_INFO[k][0] + (' ' + METRIC_INFO[k][1] if METRIC_INFO[k][1] else ''):>17}"
-        for k in keys
+    """A plain-text table of 100 columns, one row per segment, the units under the titles;
+    segments of several runs (the full car's corners) under a line naming their run."""
+    head = f"{'#':>2} {'strategy':<14}{'window s':>11}" + "".join(
+        f"{SHORT_TITLES[k]:>9}" for k in TABLE_KEYS
     )
-    lines = [head, "-" * len(head)]
+    units = " " * 28 + "".join(f"{METRIC_INFO[k][1]:>9}" for k in TABLE_KEYS)
+    lines = [head, units.rstrip(), "-" * len(head)]
+    several = len({s.run for s in segs}) > 1
+    last_run = None
     for s in segs:
+        if several and s.run != last_run:
+            lines.append(s.run)
+        last_run = s.run
         window = f"{s.eval_start_s:.1f}-{s.end_s:.1f}"
         lines.append(
-            f"{s.index:>2} {s.strategy:<16}{window:>13}"
-            + "".join(f"{_fmt(k, s.metrics[k]):>17}" for k in keys)
+            f"{s.index:>2} {s.strategy:<14}{window:>11}"
+            + "".join(f"{_fmt(k, s.metrics[k]):>9}" for k in TABLE_KEYS)
         )
     return "\n".join(lines)
 
