@@ -16,8 +16,11 @@ import numpy.typing as npt
 from bench.contract import signals
 from bench.contract.errors import ConfigError
 from bench.sim.events import ParamChange, StrategyChange
+from bench.sim.full_car_loop import FullCarSilResult
 from bench.sim.loop import SilResult
+from controller.full_car import FULL_CAR_STRATEGIES
 from controller.strategies import STRATEGY_IDS
+from rt_plant.full_car import CORNERS
 from rt_plant.model import QuarterCarParams
 
 FloatArray = npt.NDArray[np.float64]
@@ -136,14 +139,7 @@ def run_from_sil(result: SilResult, label: str | None = None) -> RunSeries:
         if result.damper_state is not None
         else np.full(n, UNKNOWN, dtype=np.int64)
     )
-    changes = []
-    for e in result.events:
-        if isinstance(e, StrategyChange):
-            changes.append(ParamRecord(e.at_s, "strategy", "strategy", e.strategy))
-        elif isinstance(e, ParamChange):
-            changes.append(ParamRecord(e.at_s, "param", e.name, e.value))
-        else:
-            changes.append(ParamRecord(e.at_s, "fault", f"{e.message} {e.kind}", e.amount))
+    changes = _changes(result.events)
     step_s = result.config.plant_step_s
     return RunSeries(
         label=label or f"SIL {result.strategy}",
@@ -162,11 +158,74 @@ def run_from_sil(result: SilResult, label: str | None = None) -> RunSeries:
     )
 
 
+def _changes(events: Any) -> list[ParamRecord]:
+    changes = []
+    for e in events:
+        if isinstance(e, StrategyChange):
+            changes.append(ParamRecord(e.at_s, "strategy", "strategy", e.strategy))
+        elif isinstance(e, ParamChange):
+            changes.append(ParamRecord(e.at_s, "param", e.name, e.value))
+        else:
+            changes.append(ParamRecord(e.at_s, "fault", f"{e.message} {e.kind}", e.amount))
+    return changes
+
+
+def runs_from_full_car_sil(result: FullCarSilResult, label: str | None = None) -> list[RunSeries]:
+    """A full-car SIL result as one run per corner (FL, FR, RL, RR; label "<label> <corner>"):
+    the body's vertical acceleration over the corner, its wheel load, spring travel, valve
+    current and DamperState, the strategy of all four corners (the run's one strategy, or its
+    trace with events; UNKNOWN where the corners' laws differ)."""
+    n = result.time_s.size
+    if result.strategy_id is not None:
+        strategy = np.asarray(result.strategy_id, dtype=np.int64)
+    elif isinstance(result.strategy, str):
+        strategy = np.full(n, FULL_CAR_STRATEGIES.index(result.strategy), dtype=np.int64)
+    else:
+        same = len(set(result.strategy)) == 1
+        sid = FULL_CAR_STRATEGIES.index(result.strategy[0]) if same else UNKNOWN
+        strategy = np.full(n, sid, dtype=np.int64)
+    name = result.strategy if isinstance(result.strategy, str) else "/".join(result.strategy)
+    base = label or f"SIL {name}"
+    changes = _changes(result.events)
+    static = result.config.vehicle.static_wheel_loads_n
+    runs = []
+    for i, corner in enumerate(CORNERS):
+        state = (
+            np.asarray(result.damper_state[i], dtype=np.int64)
+            if result.damper_state is not None
+            else np.full(n, UNKNOWN, dtype=np.int64)
+        )
+        load = result.wheel_load_n[i]
+        runs.append(
+            RunSeries(
+                label=f"{base} {corner}",
+                source=SOURCE_SIL,
+                time_s=result.time_s,
+                body_accel_mps2=result.corner_accel[i],
+                wheel_load_n=load,
+                spring_travel_m=result.spring_travel_m[i],
+                current_a=result.current_a[i],
+                lifted_off=load <= 0.0,
+                damper_state=state,
+                strategy_id=strategy,
+                sample_rate_hz=1.0 / result.config.plant_step_s,
+                static_load_n=static[i],
+                road=result.config.road,
+                changes=list(changes),
+            )
+        )
+    return runs
+
+
 def write_sil_run(result: SilResult, out_dir: Path, name: str = "scenario") -> Path:
     """The time series of a SIL run as timeseries_<name>.csv (full precision) with its
     DamperState and strategy columns, readable by :func:`load_runs`. Returns the path."""
-    path = out_dir / f"timeseries_{name}.csv"
-    run = run_from_sil(result)
+    return write_run_csv(run_from_sil(result), out_dir / f"timeseries_{name}.csv")
+
+
+def write_run_csv(run: RunSeries, path: Path) -> Path:
+    """A run as a CSV file of the SIL result format (full precision, DamperState and strategy
+    columns), readable by :func:`load_runs`. Returns the path."""
     columns = {
         "time_s": run.time_s,
         "body_accel_mps2": run.body_accel_mps2,

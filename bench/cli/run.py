@@ -65,8 +65,9 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     print(f"metrics from {result.run.source}")
     print(format_segments(result.report.segments))
-    if result.whole is not None:
-        print(format_segments([result.whole]).splitlines()[-1])
+    wholes = [w for w in result.wholes if w is not None]
+    if wholes:
+        print("\n".join(format_segments(wholes).splitlines()[3:]))
     print(format_verdicts(result.verdicts))
     print(f"report: {result.report.summary_path}")
     failed = result.failed

@@ -5,13 +5,14 @@ Format (every time in s from the plant's start; see scenarios/*.toml)::
 
     name = "paper comparison at 1.3 Hz"     # optional, default the file name
     description = "..."                      # optional
+    vehicle = "quarter"                      # quarter (default) or full: the four-corner car
     duration_s = 40.0                        # required, > 0
     settle_s = 3.0                           # metrics skip the start of the run (3)
     switch_settle_s = 1.0                    # ... and this long after a strategy change (1)
     strategy = "passive_soft"                # strategy at t = 0 (skyhook)
 
-    [road]                                   # required: a make_road spec ...
-    spec = "sine:amp=0.01,freq=1.3"
+    [road]                                   # required: a make_road spec (full car: a
+    spec = "sine:amp=0.01,freq=1.3"          # wheel-road spec, rt_plant.road_wheels) ...
     # ... or its parts: kind = "iso", class = "C", speed = 20, seed = 1
 
     [sil]                                    # optional; SIL and the live plant alike
@@ -46,6 +47,13 @@ Format (every time in s from the plant's start; see scenarios/*.toml)::
     min = 0.0
     less_than = "passive_soft"               # ... or below that strategy's segment
     factor = 1.0                             # ... times this factor
+    corner = "all"                           # full car: FL, FR, RL, RR or all (default:
+                                             # it must hold at every corner)
+
+The full car (vehicle = "full") takes its strategies from controller.full_car (skyhook_modal
+too); each criterion is judged on the runs of the corners it names, each corner's segments
+against that corner's; faults are not modelled in the full car's SIL, so a full-car scenario
+with [[faults]] is refused (run them with bench up --vehicle full --fault).
 
 A malformed file raises ConfigError naming the file and line: the TOML parser's line and
 column for syntax, the line of the offending key or table for a bad value.
@@ -72,18 +80,24 @@ from bench.sim.events import (
     SilFault,
     StrategyChange,
 )
+from bench.sim.full_car_config import FullCarSilConfig
+from controller.full_car import FULL_CAR_STRATEGIES
 from controller.strategies import STRATEGY_NAMES
+from rt_plant.full_car import CORNERS, FullCarParams
 from rt_plant.road import make_road
+from rt_plant.road_wheels import make_wheel_roads
 
 TOP_KEYS = {
-    "name", "description", "duration_s", "settle_s", "switch_settle_s", "strategy", "road",
-    "sil", "schedule", "params", "faults", "criteria",
+    "name", "description", "vehicle", "duration_s", "settle_s", "switch_settle_s", "strategy",
+    "road", "sil", "schedule", "params", "faults", "criteria",
 }  # fmt: skip
 SIL_KEYS = {"sensors", "seed", "ideal_state"}
 SCHEDULE_KEYS = {"at_s", "strategy"}
 PARAM_KEYS = {"at_s", "name", "value"}
 FAULT_KEYS = {"at_s", "duration_s", "message", "kind", "amount", "signal"}
-CRITERION_KEYS = {"name", "segment", "metric", "max", "min", "less_than", "factor"}
+CRITERION_KEYS = {"name", "segment", "metric", "max", "min", "less_than", "factor", "corner"}
+VEHICLES = ("quarter", "full")
+CORNER_CHOICES = (*CORNERS, "all")
 
 
 @dataclass(frozen=True)
@@ -98,6 +112,8 @@ class Criterion:
     less_than: str | None = None
     factor: float = 1.0
     line: int = 0
+    corner: str = "all"
+    """Full car: the corner (FL, FR, RL, RR) it is judged on, or all of them."""
 
 
 @dataclass(frozen=True)
@@ -119,6 +135,7 @@ class Scenario:
     params: tuple[ParamChange, ...] = ()
     faults: tuple[SilFault, ...] = ()
     criteria: tuple[Criterion, ...] = ()
+    vehicle: str = "quarter"
 
     @property
     def events(self) -> tuple[SilEvent, ...]:
@@ -129,6 +146,17 @@ class Scenario:
     def sil_config(self) -> SilConfig:
         """The SilConfig of this scenario."""
         return SilConfig(
+            road=self.road,
+            duration_s=self.duration_s,
+            settle_s=self.settle_s,
+            sensors=self.sensors,
+            seed=self.seed,
+            ideal_state=self.ideal_state,
+        )
+
+    def full_car_config(self) -> FullCarSilConfig:
+        """The FullCarSilConfig of this (full-car) scenario."""
+        return FullCarSilConfig(
             road=self.road,
             duration_s=self.duration_s,
             settle_s=self.settle_s,
@@ -179,6 +207,7 @@ class _Checker:
     def __init__(self, path: Path, lines: _Lines) -> None:
         self.path = path
         self.lines = lines
+        self.strategies: tuple[str, ...] = STRATEGY_NAMES
 
     def fail(
         self, msg: str, table: str = "", index: int = 0, key: str | None = None
@@ -240,7 +269,7 @@ class _Checker:
         if key not in data:
             return None
         return self.member(
-            data, key, table, index, STRATEGY_NAMES,
+            data, key, table, index, self.strategies,
             "unknown strategy {value!r}; choose from {allowed}",
         )  # fmt: skip
 
@@ -251,7 +280,7 @@ class _Checker:
         return value
 
 
-def _road_spec(road: Any, check: _Checker) -> str:
+def _road_spec(road: Any, check: _Checker, vehicle: str) -> str:
     if not isinstance(road, dict):
         raise check.fail("road must be a table ([road] with spec = ...)", key="road")
     if "spec" in road:
@@ -272,7 +301,10 @@ def _road_spec(road: Any, check: _Checker) -> str:
             parts.append(f"{key}={value}")
         spec = kind + (":" + ",".join(parts) if parts else "")
     try:
-        make_road(spec)
+        if vehicle == "full":
+            make_wheel_roads(spec, FullCarParams().wheelbase_m)
+        else:
+            make_road(spec)
     except ConfigError as exc:
         raise check.fail(str(exc), "road", key="spec" if "spec" in road else "kind") from None
     return spec
@@ -305,9 +337,14 @@ def parse_scenario(text: str, path: Path) -> Scenario:
     assert settle is not None and switch_settle is not None
     if settle >= duration:
         raise check.fail(f"settle_s ({settle:g}) must be below duration_s", key="settle_s")
+    vehicle = check.text(data, "vehicle", "", default="quarter")
+    if vehicle not in VEHICLES:
+        raise check.fail(f"vehicle must be {' or '.join(VEHICLES)}, got {vehicle!r}", key="vehicle")
+    if vehicle == "full":
+        check.strategies = FULL_CAR_STRATEGIES
     if "road" not in data:
         raise check.fail("a [road] table is required")
-    road = _road_spec(data["road"], check)
+    road = _road_spec(data["road"], check, vehicle)
     strategy = check.strategy(data, "strategy", "") or "skyhook"
 
     sil = data.get("sil", {})
@@ -358,6 +395,12 @@ def parse_scenario(text: str, path: Path) -> Scenario:
 
     faults = []
     for i, entry in enumerate(check.array(data, "faults")):
+        if vehicle == "full":
+            raise check.fail(
+                "faults are not modelled in the full car's SIL: run them on the rig with "
+                "bench up --vehicle full --fault",
+                "faults", i,
+            )  # fmt: skip
         check.keys(entry, FAULT_KEYS, "faults", i)
         message = check.member(
             entry, "message", "faults", i, SIL_FAULT_TARGETS,
@@ -393,10 +436,18 @@ def parse_scenario(text: str, path: Path) -> Scenario:
         if isinstance(segment, bool) or not isinstance(segment, str | int):
             raise check.fail("segment must be a strategy, all, run or an index", "criteria", i,
                              "segment")  # fmt: skip
-        if isinstance(segment, str) and segment not in (*STRATEGY_NAMES, "all", "run"):
+        if isinstance(segment, str) and segment not in (*check.strategies, "all", "run"):
             raise check.fail(
                 f"segment {segment!r} is not a strategy, 'all', 'run' or an index",
                 "criteria", i, "segment",
+            )  # fmt: skip
+        corner = check.text(entry, "corner", "criteria", i, default="all") or "all"
+        if vehicle != "full" and "corner" in entry:
+            raise check.fail('corner applies to vehicle = "full" only', "criteria", i, "corner")
+        if corner not in CORNER_CHOICES:
+            raise check.fail(
+                f"corner must be one of {', '.join(CORNER_CHOICES)}, got {corner!r}",
+                "criteria", i, "corner",
             )  # fmt: skip
         less_than = check.strategy(entry, "less_than", "criteria", i)
         hi = check.number(entry, "max", "criteria", i)
@@ -411,13 +462,14 @@ def parse_scenario(text: str, path: Path) -> Scenario:
             parts.append(f"<= {hi:g}")
         if less_than is not None:
             parts.append(f"< {'' if factor == 1.0 else f'{factor:g} x '}{less_than}")
-        default_name = f"{segment}: {metric} {' and '.join(parts)}"
+        where = f"{corner} " if vehicle == "full" and corner != "all" else ""
+        default_name = f"{where}{segment}: {metric} {' and '.join(parts)}"
         name = check.text(entry, "name", "criteria", i, default=default_name) or default_name
         criteria.append(
             Criterion(
                 name=name, metric=metric, segment=segment, max=hi, min=lo,
                 less_than=less_than, factor=factor or 1.0,
-                line=check.lines.of("criteria", i),
+                line=check.lines.of("criteria", i), corner=corner,
             )
         )  # fmt: skip
 
@@ -440,6 +492,7 @@ def parse_scenario(text: str, path: Path) -> Scenario:
         params=tuple(params),
         faults=tuple(faults),
         criteria=tuple(criteria),
+        vehicle=vehicle,
     )
 
 

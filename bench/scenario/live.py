@@ -79,7 +79,8 @@ def run_scenario_live(
     """Run the scenario on the live bench: `bench up --record --publish-truth` as a process on
     the bus of `config`; the schedule, parameter changes and faults (BENCH_FAULT, and a
     ``clear:MESSAGE`` when a fault's duration ends) sent through bench.rig.client at their
-    plant times (from the first SENS_ACCEL frame on), each waiting for its acknowledgement.
+    plant times (from the first sensor frame on: SENS_ACCEL, the full car's SENS_CAR), each
+    waiting for its acknowledgement; a full-car scenario runs `bench up --vehicle full`.
     Stops the rig once the plant has run duration_s. `node_args` go to every node process
     (bench up --node-arg, e.g. --rt-priority=10). Returns the recording's path."""
     import signal as os_signal
@@ -100,7 +101,8 @@ def run_scenario_live(
 
     if scenario.ideal_state:
         raise ConfigError("ideal_state is a SIL-only reference mode: run without --live")
-    db = load_database()
+    full = scenario.vehicle == "full"
+    db = load_database(vehicle="full") if full else load_database()
     out_dir.mkdir(parents=True, exist_ok=True)
     recording = out_dir / "run.log"
     if recording.exists():
@@ -111,7 +113,7 @@ def run_scenario_live(
         "--record", str(recording), "--log-dir", str(out_dir / "logs"),
         "--strategy", scenario.strategy, "--road", scenario.road,
         "--sensors", scenario.sensors, "--seed", str(scenario.seed),
-        "--startup-timeout", f"{startup_timeout_s:g}",
+        "--startup-timeout", f"{startup_timeout_s:g}", *(("--vehicle", "full") if full else ()),
         *(f"--node-arg={arg}" for arg in node_args), *config.to_argv(),
     ]  # fmt: skip
     bus = open_bus(config)
@@ -120,8 +122,9 @@ def run_scenario_live(
     proc = subprocess.Popen(argv, stdout=up_out, stderr=subprocess.STDOUT, env=child_env())
     say(f"bench run: bench up started (pid {proc.pid}); recording {recording}")
     try:
-        clock = _PlantClock(db.cycle_time_s(sig.SENS_ACCEL))
-        sens_id = db.message(sig.SENS_ACCEL).frame_id
+        sensor_frame = db.signal_message("BodyAccelFL") if full else sig.SENS_ACCEL
+        clock = _PlantClock(db.cycle_time_s(sensor_frame))
+        sens_id = db.message(sensor_frame).frame_id
         status_ids = {db.message(sig.STATUS_MESSAGE_OF_NODE[n]).frame_id for n in ("ECU", "CTRL")}
 
         def listen(timeout_s: float) -> int | None:

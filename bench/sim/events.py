@@ -19,6 +19,7 @@ import math
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 from bench.contract import signals
 from bench.contract.dbc import BenchDatabase
@@ -27,10 +28,8 @@ from bench.contract.plausibility import PlausibilityCheck
 from bench.contract.signals import SensorSample
 from bench.sim.config import SENSOR_SIGNALS, Schedule
 from controller.core import PARAM_NAMES as CONTROLLER_PARAM_NAMES
-from controller.core import ControllerCore
-from controller.strategies import STRATEGY_NAMES
+from controller.full_car import FULL_CAR_STRATEGIES
 from ecu_sim.driver import RUNTIME_PARAM_NAMES as ECU_PARAM_NAMES
-from ecu_sim.driver import EcuDriver
 from rt_plant.road import PARAM_AMPLITUDE, PARAM_FREQUENCY
 
 
@@ -41,17 +40,34 @@ def _check_time(at_s: float) -> None:
 
 @dataclass(frozen=True)
 class StrategyChange:
-    """Select the controller strategy ``strategy`` at ``at_s`` (s)."""
+    """Select the controller strategy ``strategy`` at ``at_s`` (s): a law of the quarter car's
+    or of the full car's (FULL_CAR_STRATEGIES: the quarter car's and skyhook_modal); each SIL
+    checks that its controller has it before the run."""
 
     at_s: float
     strategy: str
 
     def __post_init__(self) -> None:
         _check_time(self.at_s)
-        if self.strategy not in STRATEGY_NAMES:
+        if self.strategy not in FULL_CAR_STRATEGIES:
             raise ConfigError(
-                f"unknown strategy {self.strategy!r}; choose from {', '.join(STRATEGY_NAMES)}"
+                f"unknown strategy {self.strategy!r}; choose from {', '.join(FULL_CAR_STRATEGIES)}"
             )
+
+
+class Controls(Protocol):
+    """What a timeline changes on a controller (the quarter car's core, the full car's
+    controller)."""
+
+    def set_strategy(self, name: str) -> None: ...
+
+    def set_param(self, name: str, value: float) -> None: ...
+
+
+class EcuControls(Protocol):
+    """What a timeline changes on an ECU (one driver, the four-channel unit: every channel)."""
+
+    def set_param(self, name: str, value: float) -> None: ...
 
 
 ROAD_PARAM_NAMES = (PARAM_AMPLITUDE, PARAM_FREQUENCY)
@@ -167,7 +183,7 @@ class Timeline:
             candidates.append(self._when[self._next])
         return min(candidates, default=self._schedule.n_periods)
 
-    def apply(self, period: int, ctrl: ControllerCore, ecu: EcuDriver) -> tuple[SilFault, ...]:
+    def apply(self, period: int, ctrl: Controls, ecu: EcuControls) -> tuple[SilFault, ...]:
         """Apply the events due at ``period`` to the controller and the ECU (road changes are
         in the road's time grid already); the faults active in this period."""
         while self._next < len(self.events) and self._when[self._next] <= period:

@@ -5,19 +5,28 @@ The road is sampled with the scalar ``WheelRoads.sample`` on the plant's half-st
 t = i h / 2 (as the quarter car's road_grid does, so that a lockstep over a bus can reproduce
 the run bit for bit). Time series are kept per plant step; the metrics
 (:mod:`bench.sim.full_car_metrics`) skip the first settle_s seconds.
+
+Timed events (:mod:`bench.sim.events`, the scenario runner's schedule) apply as in the quarter
+car's loop, at the start of a sensor period: a strategy change puts one law on all four
+corners, a controller parameter goes to every corner (FullCarController.set_param), an ECU
+parameter to every channel, a road parameter to every wheel's road from that period on
+(WheelRoads.with_param, as the plant node applies it). Faults on frames are not modelled in
+the full car's SIL (they run on the rig: ``bench up --vehicle full --fault``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
 from bench.contract.dbc import BenchDatabase, load_database
+from bench.contract.errors import ConfigError
 from bench.contract.signals import IdealState
 from bench.sim.config import Schedule
+from bench.sim.events import ParamChange, SilEvent, SilFault, Timeline
 from bench.sim.full_car_config import (
     FullCarSilConfig,
     check_strategy,
@@ -25,7 +34,7 @@ from bench.sim.full_car_config import (
     full_car_quantizers,
 )
 from bench.sim.full_car_metrics import FullCarMetrics, full_car_metrics
-from controller.full_car import FullCarController, FullCarIdeal
+from controller.full_car import FULL_CAR_STRATEGIES, FullCarController, FullCarIdeal
 from ecu_sim.four_channel import FourChannelEcu
 from rt_plant.full_car import (
     N_DOF,
@@ -65,21 +74,37 @@ class FullCarSilResult:
     wheel_load_n: FloatArray
     spring_travel_m: FloatArray
     metrics: FullCarMetrics
+    strategy_id: npt.NDArray[np.int64] | None = None
+    """With events: the strategy of all four corners per plant step, as its index in
+    FULL_CAR_STRATEGIES (the DBC Strategy id: the quarter car's, then skyhook_modal 10); None
+    when the corners' laws differ or there were no events."""
+    damper_state: npt.NDArray[np.int64] | None = None
+    """With events: each channel's DamperState per plant step (4, n)."""
+    events: tuple[SilEvent, ...] = ()
 
 
 def wheel_road_grid(
-    roads: WheelRoads, schedule: Schedule
+    roads: WheelRoads, schedule: Schedule, changes: Sequence[tuple[int, ParamChange]] = ()
 ) -> tuple[list[list[float]], list[list[float]]]:
     """Heights (m) and rates (m/s) of the four wheels at every point i < 2 n_steps of the
-    half-step grid t = i (h / 2), from the scalar ``WheelRoads.sample``."""
+    half-step grid t = i (h / 2), from the scalar ``WheelRoads.sample``. ``changes``: (grid
+    index, road parameter change) in order, applied from their index on at that time (as
+    the quarter car's road_grid)."""
     half_s = schedule.half_step_s
+    n_points = 2 * schedule.n_steps
     z: list[list[float]] = []
     v: list[list[float]] = []
-    sample = roads.sample
-    for i in range(2 * schedule.n_steps):
-        zi, vi = sample(i * half_s)
-        z.append(zi)
-        v.append(vi)
+    bounds = [(index, change) for index, change in changes if index < n_points]
+    start = 0
+    for end, change in [*bounds, (n_points, None)]:
+        sample = roads.sample
+        for i in range(start, end):
+            zi, vi = sample(i * half_s)
+            z.append(zi)
+            v.append(vi)
+        if change is not None:
+            roads = roads.with_param(change.name, change.value, at_s=(end // 2) * schedule.step_s)
+        start = end
     return z, v
 
 
@@ -90,17 +115,27 @@ def run_full_car_sil(
     roads: WheelRoads | None = None,
     *,
     weighting: FloatArray | None = None,
+    events: Sequence[SilEvent] = (),
 ) -> FullCarSilResult:
     """Run one strategy (or four, FL, FR, RL, RR) through the full car's closed loop.
 
     ``weighting``: second-order sections at the plant's step rate for the weighted figures
-    (ISO 2631 Wk: ``bench.analysis.iso2631.wk_sos(1 / config.plant_step_s)``).
+    (ISO 2631 Wk: ``bench.analysis.iso2631.wk_sos(1 / config.plant_step_s)``). ``events``:
+    strategy and parameter changes at given times (module docstring); they also record the
+    strategy and each channel's DamperState per step in the result.
     """
     check_strategy(strategy)
+    for e in events:
+        if isinstance(e, SilFault):
+            raise ConfigError(
+                f"a fault on {e.message} is not modelled in the full car's SIL; run it on the "
+                "rig (bench up --vehicle full --fault ..., or bench run --live)"
+            )
     db = db or load_database(vehicle="full")
     schedule = config.schedule(db)
+    timeline = Timeline(events, schedule)
     roads = roads or make_wheel_roads(config.road, config.vehicle.wheelbase_m)
-    z_grid, v_grid = wheel_road_grid(roads, schedule)
+    z_grid, v_grid = wheel_road_grid(roads, schedule, timeline.road_changes())
 
     plant = FullCar(config.vehicle, schedule.step_s)
     q = full_car_quantizers(db)
@@ -114,9 +149,11 @@ def run_full_car_sil(
     ecu = FourChannelEcu(config.ecu_channels())
     q_duty = [x.function() for x in q.duties] if config.quantize else None
     q_current = [x.function() for x in q.currents] if config.quantize else None
+    trace = _Trace(timeline, ctrl, ecu) if events else None
     states, currents = _loop(
-        schedule, z_grid, v_grid, plant, sensors, ctrl, ecu, q_duty, q_current, config.ideal_state
-    )
+        schedule, z_grid, v_grid, plant, sensors, ctrl, ecu, q_duty, q_current, config.ideal_state,
+        trace,
+    )  # fmt: skip
 
     div = schedule.div
     current_a = np.repeat(np.array(currents).T, div, axis=1)
@@ -140,9 +177,45 @@ def run_full_car_sil(
         config.settle_s,
         weighting,
     )
-    return FullCarSilResult(
+    result = FullCarSilResult(
         strategy, config, time_s, xs, z0, v0, current_a, body, corner, load, travel, metrics
     )
+    if trace is not None:
+        result.strategy_id, result.damper_state = trace.series(div)
+        result.events = timeline.events
+    return result
+
+
+class _Trace:
+    """The events of a run applied period by period, and what they leave per period: the
+    strategy (an index in FULL_CAR_STRATEGIES, -1 while the corners' laws differ) and each
+    channel's DamperState after the period's first ECU tick."""
+
+    def __init__(self, timeline: Timeline, ctrl: FullCarController, ecu: FourChannelEcu) -> None:
+        self.timeline, self.ctrl, self.ecu = timeline, ctrl, ecu
+        self.due = timeline.next_period()
+        self.strategy: list[int] = []
+        self.states: list[list[int]] = []
+
+    def before(self, period: int) -> None:
+        """Apply the events due at the start of ``period``."""
+        if period >= self.due:
+            self.timeline.apply(period, self.ctrl, self.ecu)
+            self.due = self.timeline.next_period(period)
+
+    def after_tick(self) -> None:
+        """Record the period's strategy and damper states."""
+        p = self.ctrl.params
+        same = p.corner_strategies is None or len(set(p.corner_strategies)) == 1
+        name = p.strategy if p.corner_strategies is None else p.corner_strategies[0]
+        self.strategy.append(FULL_CAR_STRATEGIES.index(name) if same else -1)
+        self.states.append([int(s.state) for s in self.ecu.status()])
+
+    def series(self, div: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """Both per plant step: strategy (n,), damper states (4, n)."""
+        strategy = np.repeat(np.array(self.strategy, dtype=np.int64), div)
+        states = np.repeat(np.array(self.states, dtype=np.int64).T, div, axis=1)
+        return strategy, states
 
 
 def series_outputs(
@@ -166,6 +239,7 @@ def _loop(
     q_duty: list[Callable[[float], float]] | None,
     q_current: list[Callable[[float], float]] | None,
     ideal_mode: bool,
+    trace: _Trace | None = None,
 ) -> tuple[list[float], list[list[float]]]:
     """The lockstep, period by period: the plant states (flat, 14 per step) and the four
     currents per period."""
@@ -181,7 +255,9 @@ def _loop(
     s0, s1, s2 = BODY_SENSOR_CORNERS
     current = [0.0, 0.0, 0.0, 0.0]
     n = 0
-    for _ in range(schedule.n_periods):
+    for k in range(schedule.n_periods):
+        if trace is not None:
+            trace.before(k)
         z0, v0 = z_grid[2 * n], v_grid[2 * n]
         out = plant.outputs(current, z0, v0)
         corner = out.corner_accel
@@ -200,6 +276,8 @@ def _loop(
         if q_duty is not None:
             duties = [q(d) for q, d in zip(q_duty, duties, strict=True)]
         current = ecu_step(duties)
+        if trace is not None:
+            trace.after_tick()
         if q_current is not None:
             current = [q(c) for q, c in zip(q_current, current, strict=True)]
         for _ in ecu_rest:

@@ -29,7 +29,14 @@ from bench.sim.config import (
     controller_params,
     ecu_params,
 )
-from bench.sim.events import FaultedLink, ParamChange, SilEvent, SilFault, Timeline
+from bench.sim.events import (
+    FaultedLink,
+    ParamChange,
+    SilEvent,
+    SilFault,
+    StrategyChange,
+    Timeline,
+)
 from bench.sim.metrics import compute_metrics, series_outputs
 from controller.core import ControllerCore
 from controller.strategies import STRATEGY_NAMES
@@ -104,8 +111,12 @@ def run_sil(
     at given times (bench.sim.events). ``trace_states`` (implied by events) also records the
     ECU's DamperState and the strategy per step in the result.
     """
-    if strategy not in STRATEGY_NAMES:
-        raise ConfigError(f"unknown strategy {strategy!r}; choose from {', '.join(STRATEGY_NAMES)}")
+    for name in (strategy, *(e.strategy for e in events if isinstance(e, StrategyChange))):
+        if name not in STRATEGY_NAMES:
+            raise ConfigError(
+                f"unknown strategy {name!r} for the quarter car; choose from "
+                f"{', '.join(STRATEGY_NAMES)}"
+            )
     db = db or load_database()
     schedule = Schedule.of(config, db)
     timeline = Timeline(events, schedule)
