@@ -15,7 +15,8 @@ Runtime parameters (`bench set`, the controller's PARAM_FIELDS) apply to every c
 a strategy change sets one law on all four corners. WHEEL_LOAD_REQUEST4 sets each corner's
 external MiniMax request (0 = none) and lapses, all four, after 10 of its cycle times without
 a frame, as the quarter car's WHEEL_LOAD_REQUEST. --trace adds the request each corner's law
-used. Not there yet for the full car: XCP.
+used. XCP: the slave of controller/full_car_xcp_map.py on the profile's XCP_CTRL_REQUEST /
+_RESPONSE.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from bench.contract.e2e import E2EState, SampleIndex
 from bench.contract.errors import ConfigError
 from bench.contract.frame_group import FrameGroup
 from bench.contract.plausibility import PlausibilityCheck
+from controller import full_car_xcp_map
 from controller.core import ControllerParams
 from controller.full_car import FULL_CAR_STRATEGIES, FullCarController, FullCarControllerParams
 from controller.node import REQUEST_LAPSE_CYCLES, ControllerNode
@@ -67,6 +69,7 @@ class FullCarControllerNode(ControllerNode):
     """FullCarController behind the bus; ``strategies`` one law or four (FL, FR, RL, RR)."""
 
     trace_header = TRACE_HEADER
+    xcp_spec = full_car_xcp_map.SLAVE
 
     def __init__(
         self,

@@ -47,6 +47,7 @@ from bench.contract.protocol import Page
 from bench.contract.signals import NodeState, SensorSample
 from bench.runtime.clock import MonotonicClock
 from bench.runtime.node import MAX_DRAIN_FRAMES, NodeBase
+from bench.runtime.xcp_node import SlaveSpec
 from controller import xcp_map
 from controller.core import PARAM_FIELDS, ControllerCore, ControllerParams
 
@@ -66,6 +67,8 @@ class ControllerNode(NodeBase):
     NAME = "CTRL"
     trace_header = TRACE_HEADER
     """The first line of --trace."""
+    xcp_spec: SlaveSpec = xcp_map.SLAVE
+    """The XCP slave the node hosts (its vehicle's memory map)."""
 
     def __init__(
         self,
@@ -99,8 +102,7 @@ class ControllerNode(NodeBase):
         self._trace_flush_ns = 0
         if trace is not None:
             trace.write(self.trace_header)
-        if self.db.vehicle == "quarter":  # the full-car DBCs have no XCP frames (yet)
-            self.attach_xcp(xcp_map.SLAVE)
+        self.attach_xcp(self.xcp_spec)
 
     def init_vehicle(self, params: ControllerParams | None) -> None:
         """The quarter car's core, its sensor frames, command and wheel-load request."""

@@ -9,8 +9,9 @@ fail-safe, lockstep and status are the quarter car's; what differs is the vehicl
   (where the profile has it), state and fault bits, all with the same echoes;
 * the node is in FAILSAFE while any channel is.
 
-Each channel has the same parameters (the node's options). Not there yet: parameters per
-channel, XCP.
+Each channel has the same parameters (the node's options). XCP: the slave of
+ecu_sim/full_car_xcp_map.py on the profile's XCP_ECU_REQUEST / _RESPONSE. Not there yet:
+parameters per channel.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import can
 from bench.contract import signals
 from bench.contract.codec import FrameCodec
 from bench.contract.frame_group import FrameGroup
+from ecu_sim import full_car_xcp_map
 from ecu_sim.driver import EcuParams
 from ecu_sim.four_channel import FourChannelEcu
 from ecu_sim.node import FAULT_SIGNALS, EcuNode
@@ -57,6 +59,8 @@ class FourChannelDriver:
 class FullCarEcuNode(EcuNode):
     """FourChannelEcu behind the bus."""
 
+    xcp_spec = full_car_xcp_map.SLAVE
+
     invalid_duty = [float("nan")] * 4
     duty_signal = "PwmDutyFL"
 
@@ -66,9 +70,12 @@ class FullCarEcuNode(EcuNode):
         self.cmd_codec = FrameCodec(db, signals.DAMPER_CMD4)
         self.state_group = FrameGroup(db, signals.FULL_CAR_STATE_SIGNALS, key="EchoSensorCounter")
         self.state_message = self.state_group.names[0]
+        self.duties = [0.0, 0.0, 0.0, 0.0]
+        """The four duties of the last DAMPER_CMD4 that passed its E2E check (%)."""
 
     def command_duty(self, values: dict[str, float]) -> Any:
-        return [values[name] for name in DUTY_SIGNALS]
+        self.duties = [values[name] for name in DUTY_SIGNALS]
+        return self.duties
 
     def state_frames(self) -> list[can.Message]:
         values: dict[str, float] = {

@@ -39,6 +39,7 @@ from bench.contract.e2e import E2EState
 from bench.contract.schedule import steps_per_period
 from bench.contract.signals import EcuFault, NodeState
 from bench.runtime.node import NodeBase
+from bench.runtime.xcp_node import SlaveSpec
 from ecu_sim import xcp_map
 from ecu_sim.driver import EcuDriver, EcuParams
 
@@ -58,6 +59,8 @@ class EcuNode(NodeBase):
     """What the driver gets for a command that failed its E2E check."""
     duty_signal = "PwmDuty"
     """The signal duty_pct shows."""
+    xcp_spec: SlaveSpec = xcp_map.SLAVE
+    """The XCP slave the node hosts (its vehicle's memory map)."""
 
     def __init__(
         self,
@@ -85,8 +88,7 @@ class EcuNode(NodeBase):
         self._start_ns: int | None = None
         self.duty_pct = 0.0
         """PwmDuty of the last DAMPER_CMD that passed its E2E check (%)."""
-        if db.vehicle == "quarter":  # the full-car DBCs have no XCP frames (yet)
-            self.attach_xcp(xcp_map.SLAVE)
+        self.attach_xcp(self.xcp_spec)
 
     # -- the vehicle (the full car's node overrides these) ----------------------------------
 

@@ -1,8 +1,9 @@
 """`bench a2l -o FILE [--node CTRL|ECU]`: the A2L file of a node's XCP slave, for CANape, INCA,
 pyxcp or any A2L tool: MEASUREMENT, CHARACTERISTIC, COMPU_METHOD and IF_DATA XCP with
 XCP_ON_CAN (the ids of the node's XCP messages in the DBC, the DBC's bit rate), written from
-the same tables the node builds its slave from (controller/xcp_map.py, ecu_sim/xcp_map.py,
-bench.contract.params)."""
+the same tables the node builds its slave from (controller/xcp_map.py, ecu_sim/xcp_map.py; the
+full car's controller/full_car_xcp_map.py and ecu_sim/full_car_xcp_map.py when the DBC is a
+full-car profile; bench.contract.params)."""
 
 from __future__ import annotations
 
@@ -31,7 +32,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--node", type=str.upper, choices=NODES, default="CTRL", help="CTRL (default) or ECU"
     )
-    p.add_argument("--dbc", help="DBC file (default: dbc/suspension.dbc or $BENCH_DBC)")
+    p.add_argument(
+        "--dbc",
+        help="DBC file (default: dbc/suspension.dbc or $BENCH_DBC); a full-car profile gives "
+        "the full car's nodes' slaves",
+    )
     p.add_argument(
         "--bitrate",
         type=bounded(*CLASSIC_BITRATE_BPS, "bit/s", integer=True),
@@ -53,10 +58,16 @@ def run(args: argparse.Namespace) -> int:
     from bench.runtime.xcp_node import a2l_for
 
     db = load_database(args.dbc)
+    full = db.vehicle == "full"
     if args.node == "CTRL":
-        from controller.xcp_map import SLAVE
+        from controller import full_car_xcp_map, xcp_map
+
+        SLAVE = full_car_xcp_map.SLAVE if full else xcp_map.SLAVE
     else:
-        from ecu_sim.xcp_map import SLAVE
+        from ecu_sim import full_car_xcp_map as ecu_full_map
+        from ecu_sim import xcp_map as ecu_map
+
+        SLAVE = ecu_full_map.SLAVE if full else ecu_map.SLAVE
     text = a2l_for(
         db,
         SLAVE,

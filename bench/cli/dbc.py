@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
         args.bitrate, stuffing="worst", include_optional=True, data_bitrate_bps=data_bps
     )
     line = f"bus load with the on-demand messages too: {with_optional:.1%} worst case"
-    if xcp:  # a DBC without XCP frames (the full car's) has no XCP to add
+    if xcp:  # a DBC without XCP frames has no XCP to add
         line += "; XCP comes on top as its master configures it (a DAQ list's frames per event)"
     print(line)
     return 0
