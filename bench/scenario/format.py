@@ -52,8 +52,10 @@ Format (every time in s from the plant's start; see scenarios/*.toml)::
 
 The full car (vehicle = "full") takes its strategies from controller.full_car (skyhook_modal
 too); each criterion is judged on the runs of the corners it names, each corner's segments
-against that corner's; faults are not modelled in the full car's SIL, so a full-car scenario
-with [[faults]] is refused (run them with bench up --vehicle full --fault).
+against that corner's. Its [[faults]] name the frames of the full car's FD profile
+(DAMPER_CMD4, SENS_CAR, DAMPER_STATE4; SUBSTITUTE with a signal such as PwmDutyRR) and run on
+the rig only (`bench run --live`, as BENCH_FAULT frames): the full car's SIL does not model
+them, so `bench run` without --live refuses such a file in one line.
 
 A malformed file raises ConfigError naming the file and line: the TOML parser's line and
 column for syntax, the line of the offending key or table for a bad value.
@@ -116,6 +118,38 @@ class Criterion:
     """Full car: the corner (FL, FR, RL, RR) it is judged on, or all of them."""
 
 
+FAULT_ACTIONS = {
+    "DROP": "drop", "DELAY": "delay", "CORRUPT_CRC": "corrupt", "FREEZE_COUNTER": "freeze",
+    "SUBSTITUTE": "substitute",
+}  # fmt: skip
+"""Scenario fault kinds (BENCH_FAULT.FaultKind names) and their word in a fault spec
+(bench.contract.faults)."""
+
+
+@dataclass(frozen=True)
+class RigFault:
+    """A fault of a full-car scenario on one frame of the full car's profile, from ``at_s`` for
+    ``duration_s`` (s; None: to the end): applied on the rig only (bench run --live). Fields
+    as SilFault's."""
+
+    at_s: float
+    message: str
+    kind: str
+    duration_s: float | None = None
+    amount: float = 0.0
+    signal: str = ""
+
+
+def fault_action(fault: SilFault | RigFault) -> str:
+    """The fault spec of a scenario fault, without its time part (e.g. drop:DAMPER_CMD)."""
+    kind = FAULT_ACTIONS[fault.kind]
+    if fault.kind == "SUBSTITUTE":
+        return f"{kind}:{fault.message}.{fault.signal}:{fault.amount:g}"
+    if fault.kind == "DELAY":
+        return f"{kind}:{fault.message}:{fault.amount:g}"
+    return f"{kind}:{fault.message}"
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A parsed, validated scenario file."""
@@ -133,15 +167,22 @@ class Scenario:
     ideal_state: bool = False
     schedule: tuple[StrategyChange, ...] = ()
     params: tuple[ParamChange, ...] = ()
-    faults: tuple[SilFault, ...] = ()
+    faults: tuple[SilFault | RigFault, ...] = ()
     criteria: tuple[Criterion, ...] = ()
     vehicle: str = "quarter"
 
     @property
     def events(self) -> tuple[SilEvent, ...]:
-        """Schedule, parameter changes and faults in time order (stable)."""
-        items: list[SilEvent] = [*self.schedule, *self.params, *self.faults]
+        """Schedule, parameter changes and SIL faults in time order (stable); a full-car
+        scenario's rig faults are not SIL events (see rig_faults)."""
+        faults = [f for f in self.faults if isinstance(f, SilFault)]
+        items: list[SilEvent] = [*self.schedule, *self.params, *faults]
         return tuple(sorted(items, key=lambda e: e.at_s))
+
+    @property
+    def rig_faults(self) -> tuple[RigFault, ...]:
+        """The faults that run on the rig only (a full-car scenario's)."""
+        return tuple(f for f in self.faults if isinstance(f, RigFault))
 
     def sil_config(self) -> SilConfig:
         """The SilConfig of this scenario."""
@@ -310,6 +351,35 @@ def _road_spec(road: Any, check: _Checker, vehicle: str) -> str:
     return spec
 
 
+def _rig_fault(check: _Checker, entry: dict[str, Any], i: int, at_s: float) -> RigFault:
+    """A full-car scenario's fault, checked against the full car's FD profile the way
+    `bench fault` checks a spec (message, signal, amount)."""
+    from bench.contract.dbc import load_database
+    from bench.contract.faults import parse_fault_spec
+
+    message = check.text(entry, "message", "faults", i)
+    if message is None:
+        raise check.fail("[[faults]] needs message", "faults", i)
+    kind = (check.text(entry, "kind", "faults", i) or "").upper()
+    if kind not in FAULT_ACTIONS:
+        raise check.fail(
+            f"fault kind {kind!r}: choose from {', '.join(FAULT_ACTIONS)}", "faults", i, "kind"
+        )
+    fault = RigFault(
+        at_s=at_s,
+        message=message,
+        kind=kind,
+        duration_s=check.number(entry, "duration_s", "faults", i, positive=True),
+        amount=check.number(entry, "amount", "faults", i, default=0.0) or 0.0,
+        signal=check.text(entry, "signal", "faults", i, default="") or "",
+    )
+    try:
+        parse_fault_spec(fault_action(fault), load_database(vehicle="full"), timed=False)
+    except ConfigError as exc:
+        raise check.fail(str(exc), "faults", i, "message") from None
+    return fault
+
+
 def parse_scenario(text: str, path: Path) -> Scenario:
     """Parse and validate a scenario's TOML text; ConfigError naming the line otherwise."""
     try:
@@ -393,15 +463,12 @@ def parse_scenario(text: str, path: Path) -> Scenario:
             raise check.fail("[[params]] needs value", "params", i)
         params.append(ParamChange(at(entry, "params", i), name, value))
 
-    faults = []
+    faults: list[SilFault | RigFault] = []
     for i, entry in enumerate(check.array(data, "faults")):
-        if vehicle == "full":
-            raise check.fail(
-                "faults are not modelled in the full car's SIL: run them on the rig with "
-                "bench up --vehicle full --fault",
-                "faults", i,
-            )  # fmt: skip
         check.keys(entry, FAULT_KEYS, "faults", i)
+        if vehicle == "full":
+            faults.append(_rig_fault(check, entry, i, at(entry, "faults", i)))
+            continue
         message = check.member(
             entry, "message", "faults", i, SIL_FAULT_TARGETS,
             "fault message must be one of {allowed}, got {value!r}",

@@ -11,26 +11,10 @@ from typing import TYPE_CHECKING, Any
 from bench.analysis.runs import RunSeries
 from bench.contract.e2e import SampleIndex
 from bench.contract.errors import ConfigError
-from bench.scenario.format import Scenario
-from bench.sim.events import SilFault
+from bench.scenario.format import Scenario, fault_action
 
 if TYPE_CHECKING:
     from bench.runtime.bus import BusConfig
-
-_LIVE_FAULT_KINDS = {
-    "DROP": "drop", "DELAY": "delay", "CORRUPT_CRC": "corrupt", "FREEZE_COUNTER": "freeze",
-    "SUBSTITUTE": "substitute",
-}  # fmt: skip
-
-
-def fault_action(fault: SilFault) -> str:
-    """The fault spec of a scenario fault, without its time part (e.g. drop:DAMPER_CMD)."""
-    kind = _LIVE_FAULT_KINDS[fault.kind]
-    if fault.kind == "SUBSTITUTE":
-        return f"{kind}:{fault.message}.{fault.signal}:{fault.amount:g}"
-    if fault.kind == "DELAY":
-        return f"{kind}:{fault.message}:{fault.amount:g}"
-    return f"{kind}:{fault.message}"
 
 
 class _PlantClock:

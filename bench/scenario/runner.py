@@ -18,6 +18,7 @@ from bench.analysis.runs import (
     write_sil_run,
 )
 from bench.analysis.segments import Segment, segments
+from bench.contract.errors import ConfigError
 from bench.scenario.format import Scenario
 from bench.scenario.judge import Verdict, judge, judge_full_car, verdicts_markdown, whole_run
 from bench.scenario.live import run_scenario_live, truncate
@@ -125,6 +126,11 @@ def run_scenario(
         loaded, _ = load_runs(recording, _database(scenario))
         runs = [truncate(r, scenario.duration_s) for r in loaded]
     elif scenario.vehicle == "full":
+        if scenario.rig_faults:
+            raise ConfigError(
+                f"{scenario.path}: its faults run on the rig only (the full car's SIL does not "
+                "model them): add --live"
+            )
         full = run_full_car_scenario_sil(scenario)
         out_dir.mkdir(parents=True, exist_ok=True)
         runs = runs_from_full_car_sil(full, label=f"SIL {scenario.name}")

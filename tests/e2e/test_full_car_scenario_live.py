@@ -26,8 +26,8 @@ CORNERS = ("FL", "FR", "RL", "RR")
 LIVE_VS_SIL_REL = {"skyhook_modal": 0.025, "minimax": 0.045}
 """Live against SIL per corner and segment (RMS and Wk RMS body acceleration over the corner,
 wheel-load std): the quarter car's bounds (tests/e2e/test_scenarios_live.py), as each corner
-runs the quarter car's loop timing. Measured in one run beside a loaded host: skyhook_modal
-within 0.34 %, MiniMax within 1.0 % (every corner, every figure). Nearest wrong behaviour, in
+runs the quarter car's loop timing. Measured in two runs: skyhook_modal within 0.34 % and 0.30 %,
+MiniMax within 1.0 % and 0.62 % (every corner, every figure). Nearest wrong behaviour, in
 SIL: the minimax.lead_s change not applied, 5.0-6.2 % off in all three figures at every
 corner, fails; passive_hard in place of the modal skyhook, 4.1-9.1 % off in Wk RMS, fails;
 the per-corner skyhook comes within 0.1 % of the modal one and would pass: the strategy read
@@ -81,3 +81,81 @@ def test_live_full_car_scenario_agrees_with_sil_at_every_corner(
         names.get(sid, sid) for i, (_, sid) in enumerate(pages) if i == 0 or pages[i - 1][1] != sid
     ]
     assert order == ["skyhook_modal", "minimax"], pages
+
+
+FAULTED = """\
+name = "full-car-rr-duty-fault"
+vehicle = "full"
+duration_s = 9.0
+settle_s = 2.0
+strategy = "skyhook"
+
+[road]
+spec = "sine:amp=0.01,freq=1.3"
+
+[[faults]]
+at_s = 4.0
+duration_s = 1.0
+message = "DAMPER_CMD4"
+kind = "SUBSTITUTE"
+signal = "PwmDutyRR"
+amount = 102.3
+
+[[criteria]]
+name = "RR fails safe during the fault (about 1 s of 7)"
+segment = "run"
+metric = "failsafe_share"
+corner = "RR"
+min = 0.1
+
+[[criteria]]
+name = "... and recovers (at most 1.3 s of 7)"
+segment = "run"
+metric = "failsafe_share"
+corner = "RR"
+max = 0.19
+
+[[criteria]]
+name = "FL never fails safe"
+segment = "run"
+metric = "failsafe_share"
+corner = "FL"
+max = 0.0
+
+[[criteria]]
+name = "FR never fails safe"
+segment = "run"
+metric = "failsafe_share"
+corner = "FR"
+max = 0.0
+
+[[criteria]]
+name = "RL never fails safe"
+segment = "run"
+metric = "failsafe_share"
+corner = "RL"
+max = 0.0
+"""
+
+
+def test_a_rig_fault_of_a_full_car_scenario_fails_one_channel_safe(
+    tmp_path: Path, bus_args: list[str]
+) -> None:
+    """A full-car scenario's fault runs on the rig as a BENCH_FAULT: an out-of-range rear-right
+    duty for 1 s puts that channel alone in FAILSAFE (its fault window, about 1/7 of the run
+    after settle_s) and it recovers; without --live the file is refused (the SIL does not
+    model faults)."""
+    path = tmp_path / "faulted.toml"
+    path.write_text(FAULTED)
+    result = run_bench(["run", str(path), "--live", "--out", str(tmp_path / "out"), *bus_args],
+                       timeout_s=180)  # fmt: skip
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "bench run: all 5 criteria passed" in result.stdout, result.stdout
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    changes = [(c["kind"], c["name"]) for c in report["runs"][0]["changes"]]
+    assert changes == [("fault", "SUBSTITUTE DAMPER_CMD4"), ("fault", "CLEAR DAMPER_CMD4")]
+    shares = {s["run"][-2:]: s["metrics"]["failsafe_share"] for s in report["segments"]}
+    print(f"fail-safe share per corner: {shares}")
+    assert shares["RR"] > 0.1 and shares["FL"] == shares["FR"] == shares["RL"] == 0.0, shares
+    sil = run_bench(["run", str(path), "--out", str(tmp_path / "sil")])
+    assert sil.returncode == 2 and "faults run on the rig only" in sil.stderr, sil.stderr

@@ -147,11 +147,46 @@ def test_the_full_cars_laws_and_corners_stay_with_the_full_car() -> None:
     assert 'line 17: corner applies to vehicle = "full" only' in error_of(no_modal)
 
 
-def test_faults_in_a_full_car_file_are_refused_naming_their_line() -> None:
-    text = FULL.format(factor=0.6, corner="all") + (
-        '\n[[faults]]\nat_s = 5.0\nmessage = "DAMPER_CMD"\nkind = "DROP"\n'
+FAULT = '\n[[faults]]\nat_s = 5.0\nduration_s = 0.1\nmessage = "{message}"\nkind = "{kind}"\n'
+
+
+def test_a_full_car_fault_names_a_frame_of_the_full_car() -> None:
+    text = FULL.format(factor=0.6, corner="all")
+    s = parse(text + FAULT.format(message="DAMPER_CMD4", kind="drop"))
+    assert s.events == s.schedule  # not a SIL event
+    (fault,) = s.rig_faults
+    assert (fault.message, fault.kind, fault.duration_s) == ("DAMPER_CMD4", "DROP", 0.1)
+    sub = (
+        text
+        + FAULT.format(message="DAMPER_CMD4", kind="SUBSTITUTE")
+        + ('signal = "PwmDutyRR"\namount = 102.3\n')
     )
-    assert "line 21: faults are not modelled in the full car's SIL" in error_of(text)
+    assert parse(sub).rig_faults[0].signal == "PwmDutyRR"
+
+
+@pytest.mark.parametrize(
+    ("message", "kind", "words"),
+    [
+        ("DAMPER_CMD", "DROP", "line 24: fault 'drop:DAMPER_CMD': unknown message"),
+        ("DAMPER_CMD4", "EXPLODE", "line 25: fault kind 'EXPLODE'"),
+        ("DAMPER_CMD4", "SUBSTITUTE", "line 24: fault 'substitute:DAMPER_CMD4.:0': substitute"),
+    ],
+)
+def test_a_bad_full_car_fault_names_its_line(message: str, kind: str, words: str) -> None:
+    text = FULL.format(factor=0.6, corner="all") + FAULT.format(message=message, kind=kind)
+    assert words in error_of(text)
+
+
+def test_full_car_faults_in_sil_are_one_line_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text(
+        FULL.format(factor=0.6, corner="all") + FAULT.format(message="SENS_CAR", kind="DROP")
+    )
+    assert main(["run", str(path), "--no-plots", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "faults run on the rig only" in err[0] and "--live" in err[0], err
 
 
 # --------------------------------------------------------------------------- bench run
