@@ -21,11 +21,12 @@ import pytest
 from tests.e2e.conftest import ROOT
 
 pytestmark = [pytest.mark.e2e, pytest.mark.soak]
-# Not in CI yet (deselected by pyproject's addopts; `python -m pytest -m soak` runs it): five
-# 90 s runs on this host, two of them on a quiet machine, each missed one or two of the 16
+# Not in CI (deselected by pyproject's addopts; `python -m pytest -m soak` runs it): five
+# early 90 s runs on this host, two of them on a quiet machine, each missed one or two of the 16
 # faults, a different one each time (delay:DAMPER_STATE:30 by one deadline miss; then, after
 # its background was taken over fault-free time, delay:DAMPER_STATE:12's DEGRADED and the
-# flood's RxUnknown), while the 30-minute run of the same script judged all 358.
+# flood's RxUnknown), while the 30-minute run of the same script judged all 358. The last three
+# runs (stops 23 and 24, idle machine) passed in 96-102 s; beside other load it still misses.
 
 SOAK_MINUTES = 1.5
 
