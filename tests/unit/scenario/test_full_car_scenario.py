@@ -198,7 +198,10 @@ def test_the_example_passes_at_every_corner_in_100_columns(
     assert main(["run", str(EXAMPLE), "--no-plots", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     lines = out.splitlines()
-    assert max(len(line) for line in lines if str(tmp_path) not in line) <= 100
+    # Lines that carry a path are as long as the user's path (CI checks out under a deeper
+    # folder than a laptop does); every other line fits 100 columns.
+    paths = (str(tmp_path), str(EXAMPLE))
+    assert max(len(line) for line in lines if not any(p in line for p in paths)) <= 100
     for corner in ("FL", "FR", "RL", "RR"):
         assert f"SIL full-car-comfort-1.3Hz {corner}" in lines
         assert (tmp_path / f"timeseries_scenario_{corner}.csv").exists()
