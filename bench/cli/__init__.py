@@ -14,6 +14,7 @@ import sys
 from collections.abc import Sequence
 
 from bench.contract.errors import BenchError
+from bench.runtime import deferred_mf4
 from bench.runtime.args import OneLineArgumentParser
 
 COMMANDS = (
@@ -59,6 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `bench` console script."""
+    deferred_mf4.install()  # before the subcommands import python-can (see its docstring)
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(

@@ -28,6 +28,7 @@ from typing import Any
 
 from bench.contract.errors import BenchError, ConfigError
 from bench.rig.listen import Listener, stop_on_signals
+from bench.runtime import deferred_mf4
 
 FLUSH_S = 0.5
 """Longest time a received frame stays in the recorder's buffers before reaching the OS."""
@@ -99,6 +100,8 @@ class RecordSink:
         self.path = path
         self.flush_s = flush_s
         self.frames = 0
+        if ".mf4" in (s.lower() for s in path.suffixes):
+            deferred_mf4.enable()
         try:
             self.writer: Any = can.Logger(path)
             if type(self.writer).__name__ == "MF4Writer":

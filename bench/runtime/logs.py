@@ -12,6 +12,7 @@ from pathlib import Path
 import can
 
 from bench.contract.errors import ConfigError
+from bench.runtime import deferred_mf4
 
 
 def _reason(exc: BaseException) -> str:
@@ -26,6 +27,8 @@ def iter_log(path: str | Path) -> Generator[can.Message, None, None]:
     if not p.is_file():
         raise ConfigError(f"{p}: no such log file")
     count = 0
+    if ".mf4" in (s.lower() for s in p.suffixes):
+        deferred_mf4.enable()
     try:
         reader = can.LogReader(str(p))
     except Exception as exc:  # python-can's readers raise any type for a bad header
