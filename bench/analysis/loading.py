@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from bench.analysis.runs import (
     SOURCE_SENSORS,
@@ -90,6 +91,7 @@ def _load_sil_folder(folder: Path) -> tuple[list[RunSeries], float | None]:
             else np.full(n, UNKNOWN, dtype=np.int64)
         )
         load = np.asarray(data["wheel_load_n"], dtype=np.float64)
+        static = {"static_load_n": _static_load(path, data)} if "static_load_n" in fields else {}
         runs.append(
             RunSeries(
                 label=f"SIL {name}",
@@ -104,9 +106,19 @@ def _load_sil_folder(folder: Path) -> tuple[list[RunSeries], float | None]:
                 strategy_id=strategy,
                 sample_rate_hz=1.0 / step_s,
                 road=road,
+                **static,
             )
         )
     return runs, settle_s
+
+
+def _static_load(path: Path, data: npt.NDArray[Any]) -> float:
+    """The static wheel load of a SIL time series that names it (a full car's corner; without
+    the column the quarter car's is taken): one positive value; ConfigError otherwise."""
+    values = np.unique(np.asarray(data["static_load_n"], dtype=np.float64))
+    if values.size != 1 or not (math.isfinite(values[0]) and values[0] > 0.0):
+        raise ConfigError(f"{path}: static_load_n must be one positive number (N) in every row")
+    return float(values[0])
 
 
 def _sample_index(counters: Sequence[int], times_s: Sequence[float], period_s: float) -> IntArray:

@@ -225,8 +225,10 @@ def write_sil_run(result: SilResult, out_dir: Path, name: str = "scenario") -> P
 
 def write_run_csv(run: RunSeries, path: Path) -> Path:
     """A run as a CSV file of the SIL result format (full precision, DamperState and strategy
-    columns), readable by :func:`load_runs`. Returns the path."""
-    columns = {
+    columns, and the corner's static wheel load, the reference of the relative wheel-load
+    figure: a full car's corners each have their own), readable by :func:`load_runs`. Returns
+    the path."""
+    columns: dict[str, Any] = {
         "time_s": run.time_s,
         "body_accel_mps2": run.body_accel_mps2,
         "wheel_load_n": run.wheel_load_n,
@@ -234,6 +236,7 @@ def write_run_csv(run: RunSeries, path: Path) -> Path:
         "current_a": run.current_a,
         "damper_state": run.damper_state,
         "strategy_id": run.strategy_id,
+        "static_load_n": np.full(run.time_s.size, float(run.static_load_n)),
     }
     try:
         with path.open("w", newline="") as fh:
