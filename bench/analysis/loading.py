@@ -46,6 +46,7 @@ from bench.contract.errors import ConfigError
 from bench.contract.screen import FrameScreen
 from bench.runtime.logs import iter_log
 from controller.strategies import STRATEGY_IDS, STRATEGY_NAMES
+from rt_plant.model import QuarterCarParams
 
 
 def _load_sil_folder(folder: Path) -> tuple[list[RunSeries], float | None]:
@@ -91,7 +92,6 @@ def _load_sil_folder(folder: Path) -> tuple[list[RunSeries], float | None]:
             else np.full(n, UNKNOWN, dtype=np.int64)
         )
         load = np.asarray(data["wheel_load_n"], dtype=np.float64)
-        static = {"static_load_n": _static_load(path, data)} if "static_load_n" in fields else {}
         runs.append(
             RunSeries(
                 label=f"SIL {name}",
@@ -106,10 +106,17 @@ def _load_sil_folder(folder: Path) -> tuple[list[RunSeries], float | None]:
                 strategy_id=strategy,
                 sample_rate_hz=1.0 / step_s,
                 road=road,
-                **static,
+                static_load_n=(
+                    _static_load(path, data) if "static_load_n" in fields else QUARTER_STATIC_N
+                ),
             )
         )
     return runs, settle_s
+
+
+QUARTER_STATIC_N = QuarterCarParams().static_wheel_load_n
+"""The static wheel load of a SIL time series without a static_load_n column (the quarter
+car's)."""
 
 
 def _static_load(path: Path, data: npt.NDArray[Any]) -> float:
