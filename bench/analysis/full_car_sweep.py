@@ -45,10 +45,11 @@ import numpy.typing as npt
 
 from bench.analysis.sweep import (
     BAND_SPLIT_HZ,
+    DwellExcitation,
     _refine,
+    check_choices,
     chunk_bounds,
     run_chunks,
-    sweep_frequencies,
 )
 from bench.contract.errors import ConfigError
 from bench.sim.full_car_config import FullCarSilConfig
@@ -99,48 +100,18 @@ def modal_roads(params: FullCarParams, mode: str, amplitude_m: float, freq_hz: f
 
 
 @dataclass(frozen=True)
-class FullCarSweepSpec:
-    """What to sweep on the full car. Amplitudes in m, velocities in m/s, times in s."""
+class FullCarSweepSpec(DwellExcitation):
+    """What to sweep on the full car: strategies, body modes, the dwells (DwellExcitation) and
+    the car."""
 
     strategies: tuple[str, ...] = ("passive_soft", "skyhook")
     modes: tuple[str, ...] = MODES
-    frequencies_hz: tuple[float, ...] = field(default_factory=sweep_frequencies)
-    amplitude_m: float = 0.01
-    velocity_mps: float | None = None
-    settle_s: float = 3.0
-    window_s: float = 8.0
-    sensors: str = "realistic"
-    seed: int = 1
-    ideal_state: bool = False
     vehicle: FullCarParams = field(default_factory=FullCarParams)
 
     def __post_init__(self) -> None:
-        unknown = [s for s in self.strategies if s not in FULL_CAR_STRATEGIES]
-        if not self.strategies or unknown:
-            raise ConfigError(
-                f"unknown strategy {', '.join(unknown) or '(none given)'}; "
-                f"choose from {', '.join(FULL_CAR_STRATEGIES)}"
-            )
-        bad = [m for m in self.modes if m not in MODES]
-        if not self.modes or bad:
-            raise ConfigError(
-                f"unknown sweep mode {', '.join(bad) or '(none given)'}; "
-                f"choose from {', '.join(MODES)}"
-            )
-        if not self.frequencies_hz or min(self.frequencies_hz) <= 0:
-            raise ConfigError("sweep frequencies must be > 0 Hz")
-        if self.velocity_mps is None and not self.amplitude_m > 0:
-            raise ConfigError(f"amplitude must be > 0 m, got {self.amplitude_m}")
-        if self.velocity_mps is not None and not self.velocity_mps > 0:
-            raise ConfigError(f"road velocity must be > 0 m/s, got {self.velocity_mps}")
-        if not (self.settle_s >= 0 and self.window_s > 0):
-            raise ConfigError("settle must be >= 0 s and the window > 0 s")
-
-    def amplitude_at(self, f_hz: float) -> float:
-        """Road amplitude A (m) of the dwell at f_hz."""
-        if self.velocity_mps is not None:
-            return self.velocity_mps / (2.0 * math.pi * f_hz)
-        return self.amplitude_m
+        check_choices("strategy", self.strategies, FULL_CAR_STRATEGIES)
+        check_choices("sweep mode", self.modes, MODES)
+        self.check_dwells()
 
     def config(self) -> FullCarSilConfig:
         """The FullCarSilConfig every dwell shares."""
@@ -152,13 +123,6 @@ class FullCarSweepSpec:
             ideal_state=self.ideal_state,
             vehicle=self.vehicle,
         )
-
-    @property
-    def mode(self) -> str:
-        """One line naming the excitation."""
-        if self.velocity_mps is not None:
-            return f"constant road velocity {self.velocity_mps:g} m/s"
-        return f"constant amplitude {self.amplitude_m * 1e3:g} mm"
 
 
 @dataclass

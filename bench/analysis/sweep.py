@@ -76,11 +76,22 @@ def sweep_frequencies(
     return tuple(out)
 
 
-@dataclass(frozen=True)
-class SweepSpec:
-    """What to sweep. Amplitudes in m, velocities in m/s, times in s."""
+def check_choices(what: str, given: tuple[str, ...], allowed: Sequence[str]) -> None:
+    """ConfigError (one line) unless ``given`` is a non-empty selection from ``allowed``."""
+    unknown = [s for s in given if s not in allowed]
+    if not given or unknown:
+        raise ConfigError(
+            f"unknown {what} {', '.join(unknown) or '(none given)'}; "
+            f"choose from {', '.join(allowed)}"
+        )
 
-    strategies: tuple[str, ...] = ("passive_soft", "skyhook")
+
+@dataclass(frozen=True, kw_only=True)
+class DwellExcitation:
+    """What both vehicles' sweep specs share: the road of each dwell (a constant amplitude,
+    or a constant road velocity), its timing and the sensors, their checks, and one line
+    naming them. Amplitudes in m, velocities in m/s, times in s."""
+
     frequencies_hz: tuple[float, ...] = field(default_factory=sweep_frequencies)
     amplitude_m: float = 0.01
     velocity_mps: float | None = None
@@ -90,13 +101,8 @@ class SweepSpec:
     seed: int = 1
     ideal_state: bool = False
 
-    def __post_init__(self) -> None:
-        unknown = [s for s in self.strategies if s not in STRATEGY_NAMES]
-        if not self.strategies or unknown:
-            raise ConfigError(
-                f"unknown strategy {', '.join(unknown) or '(none given)'}; "
-                f"choose from {', '.join(STRATEGY_NAMES)}"
-            )
+    def check_dwells(self) -> None:
+        """ConfigError for a frequency, amplitude, velocity or time out of range."""
         if not self.frequencies_hz or min(self.frequencies_hz) <= 0:
             raise ConfigError("sweep frequencies must be > 0 Hz")
         if self.velocity_mps is None and not self.amplitude_m > 0:
@@ -112,6 +118,24 @@ class SweepSpec:
             return self.velocity_mps / (2.0 * math.pi * f_hz)
         return self.amplitude_m
 
+    @property
+    def mode(self) -> str:
+        """One line naming the excitation."""
+        if self.velocity_mps is not None:
+            return f"constant road velocity {self.velocity_mps:g} m/s"
+        return f"constant amplitude {self.amplitude_m * 1e3:g} mm"
+
+
+@dataclass(frozen=True)
+class SweepSpec(DwellExcitation):
+    """What to sweep on the quarter car: the strategies, and the dwells (DwellExcitation)."""
+
+    strategies: tuple[str, ...] = ("passive_soft", "skyhook")
+
+    def __post_init__(self) -> None:
+        check_choices("strategy", self.strategies, STRATEGY_NAMES)
+        self.check_dwells()
+
     def config(self) -> SilConfig:
         """The SilConfig every dwell shares."""
         return SilConfig(
@@ -121,13 +145,6 @@ class SweepSpec:
             seed=self.seed,
             ideal_state=self.ideal_state,
         )
-
-    @property
-    def mode(self) -> str:
-        """One line naming the excitation."""
-        if self.velocity_mps is not None:
-            return f"constant road velocity {self.velocity_mps:g} m/s"
-        return f"constant amplitude {self.amplitude_m * 1e3:g} mm"
 
 
 @dataclass
@@ -343,16 +360,16 @@ def chunk_bounds(n_items: int, n_tasks: int) -> list[tuple[int, int]]:
 def format_peaks(result: SweepResult) -> str:
     """One line per strategy: body resonance and wheel hop, frequency and gain."""
     lines = [
-        f"{'strategy':<16}{'body peak Hz':>13}{'a_B gain (m/s2)/m':>19}"
-        f"{'wheel hop Hz':>14}{'F_dyn N/(m/s)':>15}{'F_dyn/z0 peak Hz':>18}{'N/m':>10}"
-    ]
+        f"{'strategy':<15}{'body peak Hz':>13}{'a_B gain (m/s2)/m':>18}"
+        f"{'wheel hop Hz':>13}{'F_dyn N/(m/s)':>14}{'F_dyn/z0 peak Hz':>17}{'N/m':>9}"
+    ]  # 99 columns
     for s in result.spec.strategies:
         p = result.peaks(s)
         lines.append(
-            f"{s:<16}{p['body_hz']:>12.3f}{' ' if p['body_is_peak'] else '*'}"
-            f"{p['body_gain']:>19.1f}{p['wheel_hop_hz']:>14.3f}"
-            f"{p['wheel_hop_gain']:>15.0f}{p['wheel_load_per_m_hz']:>18.3f}"
-            f"{p['wheel_load_per_m_gain']:>10.0f}"
+            f"{s:<15}{p['body_hz']:>12.3f}{' ' if p['body_is_peak'] else '*'}"
+            f"{p['body_gain']:>18.1f}{p['wheel_hop_hz']:>13.3f}"
+            f"{p['wheel_hop_gain']:>14.0f}{p['wheel_load_per_m_hz']:>17.3f}"
+            f"{p['wheel_load_per_m_gain']:>9.0f}"
         )
     return "\n".join(lines)
 

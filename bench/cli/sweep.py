@@ -7,7 +7,9 @@ from __future__ import annotations
 import argparse
 import textwrap
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from bench.runtime.args import SEED, non_negative_float, positive_float, positive_int
 
@@ -84,13 +86,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench.analysis.sweep import (
-        SweepSpec,
-        format_peaks,
-        run_sweep,
-        sweep_frequencies,
-        write_sweep,
-    )
+    from bench.analysis.sweep import SweepSpec, format_peaks, run_sweep, write_sweep
 
     if args.fmu is not None:
         from bench.contract.errors import ConfigError
@@ -107,36 +103,83 @@ def run(args: argparse.Namespace) -> int:
         from bench.contract.errors import ConfigError
 
         raise ConfigError("--modes drives the full car's body modes; add --vehicle full")
-    spec = SweepSpec(
-        strategies=strategies,
-        frequencies_hz=sweep_frequencies(args.fmin, args.fmax, args.count, args.window),
-        amplitude_m=args.amp,
-        velocity_mps=args.vel,
-        settle_s=args.settle,
-        window_s=args.window,
-        sensors=args.sensors,
-        seed=args.seed,
-        ideal_state=args.ideal_state,
-    )
-    where = f"Dask scheduler {args.scheduler}" if args.scheduler else "local processes"
-    print(
+    spec = SweepSpec(strategies=strategies, **_dwells(args))
+    title = (
         f"sweep: {len(spec.frequencies_hz)} frequencies {spec.frequencies_hz[0]:g}.."
-        f"{spec.frequencies_hz[-1]:g} Hz x {len(strategies)} strategies, {spec.mode}, "
-        f"on {where}"
+        f"{spec.frequencies_hz[-1]:g} Hz x {len(strategies)} strategies, {spec.mode}"
     )
-    t0 = time.perf_counter()
-    result = run_sweep(
-        spec, scheduler=args.scheduler, workers=args.workers, tasks=args.tasks,
-        progress=args.progress,
-    )  # fmt: skip
-    print(format_peaks(result))
-    print(
+    legend = (
         "body peak: maximum of body acceleration per metre of road up to 2 Hz (* on the band "
         "edge: no resonant peak); wheel hop: peak of dynamic wheel load per m/s of road "
         "velocity above 4 Hz (per metre of road its peak sits higher: last columns)"
     )
-    files = write_sweep(result, args.out, plots=not args.no_plots)
-    print(f"{time.perf_counter() - t0:.1f} s; wrote {len(files)} files to {args.out}/")
+    return _execute(args, spec, title, legend, run_sweep, format_peaks, write_sweep)
+
+
+def _run_full_car(args: argparse.Namespace, strategies: tuple[str, ...]) -> int:
+    from bench.analysis.full_car_sweep import (
+        FullCarSweepSpec,
+        format_full_car_peaks,
+        run_full_car_sweep,
+        write_full_car_sweep,
+    )
+
+    modes = tuple(m.strip().lower() for m in (args.modes or "heave,pitch,roll").split(",") if m)
+    spec = FullCarSweepSpec(strategies=strategies, modes=modes, **_dwells(args))
+    title = (
+        f"sweep (full car): {len(spec.frequencies_hz)} frequencies {spec.frequencies_hz[0]:g}.."
+        f"{spec.frequencies_hz[-1]:g} Hz x {len(strategies)} strategies x {', '.join(modes)}, "
+        f"{spec.mode}"
+    )
+    legend = (
+        "body peak: maximum up to 3 Hz of the mode's transmissibility T (body acceleration "
+        "per road input over w^2, dimensionless; * on the band edge), gain: the acceleration "
+        "per road input there ((m/s2)/m, (rad/s2)/rad); wheel hop: peak of the corners' mean "
+        "dynamic wheel load per m/s of road velocity above 4 Hz"
+    )
+    return _execute(
+        args, spec, title, legend, run_full_car_sweep, format_full_car_peaks, write_full_car_sweep
+    )
+
+
+def _dwells(args: argparse.Namespace) -> dict[str, Any]:
+    """The options of the dwells both vehicles' sweep specs take."""
+    from bench.analysis.sweep import sweep_frequencies
+
+    return {
+        "frequencies_hz": sweep_frequencies(args.fmin, args.fmax, args.count, args.window),
+        "amplitude_m": args.amp,
+        "velocity_mps": args.vel,
+        "settle_s": args.settle,
+        "window_s": args.window,
+        "sensors": args.sensors,
+        "seed": args.seed,
+        "ideal_state": args.ideal_state,
+    }
+
+
+def _execute(
+    args: argparse.Namespace,
+    spec: Any,
+    title: str,
+    legend: str,
+    sweep: Callable[..., Any],
+    table: Callable[[Any], str],
+    write: Callable[..., list[Path]],
+) -> int:
+    """Run a sweep on the chosen executor, print its title, table and legend (prose wrapped to
+    100 columns), write its files."""
+    where = f"Dask scheduler {args.scheduler}" if args.scheduler else "local processes"
+    say(f"{title}, on {where}")
+    t0 = time.perf_counter()
+    result = sweep(
+        spec, scheduler=args.scheduler, workers=args.workers, tasks=args.tasks,
+        progress=args.progress,
+    )  # fmt: skip
+    print(table(result))
+    say(legend)
+    files = write(result, args.out, plots=not args.no_plots)
+    say(f"{time.perf_counter() - t0:.1f} s; wrote {len(files)} files to {args.out}/")
     return 0
 
 
@@ -147,48 +190,3 @@ def say(text: str) -> None:
             text, width=100, subsequent_indent="  ", break_long_words=False, break_on_hyphens=False
         )
     )
-
-
-def _run_full_car(args: argparse.Namespace, strategies: tuple[str, ...]) -> int:
-    from bench.analysis.full_car_sweep import (
-        FullCarSweepSpec,
-        format_full_car_peaks,
-        run_full_car_sweep,
-        write_full_car_sweep,
-    )
-    from bench.analysis.sweep import sweep_frequencies
-
-    modes = tuple(m.strip().lower() for m in (args.modes or "heave,pitch,roll").split(",") if m)
-    spec = FullCarSweepSpec(
-        strategies=strategies,
-        modes=modes,
-        frequencies_hz=sweep_frequencies(args.fmin, args.fmax, args.count, args.window),
-        amplitude_m=args.amp,
-        velocity_mps=args.vel,
-        settle_s=args.settle,
-        window_s=args.window,
-        sensors=args.sensors,
-        seed=args.seed,
-        ideal_state=args.ideal_state,
-    )
-    where = f"Dask scheduler {args.scheduler}" if args.scheduler else "local processes"
-    say(
-        f"sweep (full car): {len(spec.frequencies_hz)} frequencies {spec.frequencies_hz[0]:g}.."
-        f"{spec.frequencies_hz[-1]:g} Hz x {len(strategies)} strategies x {', '.join(modes)}, "
-        f"{spec.mode}, on {where}"
-    )
-    t0 = time.perf_counter()
-    result = run_full_car_sweep(
-        spec, scheduler=args.scheduler, workers=args.workers, tasks=args.tasks,
-        progress=args.progress,
-    )  # fmt: skip
-    print(format_full_car_peaks(result))
-    say(
-        "body peak: maximum up to 3 Hz of the mode's transmissibility T (body acceleration "
-        "per road input over w^2, dimensionless; * on the band edge), gain: the acceleration "
-        "per road input there ((m/s2)/m, (rad/s2)/rad); wheel hop: peak of the corners' mean "
-        "dynamic wheel load per m/s of road velocity above 4 Hz"
-    )
-    files = write_full_car_sweep(result, args.out, plots=not args.no_plots)
-    say(f"{time.perf_counter() - t0:.1f} s; wrote {len(files)} files to {args.out}/")
-    return 0

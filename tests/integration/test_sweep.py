@@ -94,6 +94,8 @@ def test_bench_sweep_cli_writes_csv_json_and_plot(
     assert code == 0
     text = capsys.readouterr().out
     assert "passive_soft" in text and "wheel hop" in text
+    # the table (it was 105 wide) and the prose fit 100 columns; the last line names the folder
+    assert max(len(line) for line in text.splitlines() if str(out) not in line) <= 100
     assert (out / "transmissibility.png").stat().st_size > 0
     rows = (out / "sweep.csv").read_text().splitlines()
     assert rows[0].startswith("strategy,frequency_hz") and len(rows) == 7
