@@ -247,6 +247,18 @@ class BenchDatabase:
         lo, hi = _signal_range(signal)
         return Quantizer(float(signal.scale), float(signal.offset), lo, hi)
 
+    def raw_quantizer(self, message_name: str, signal_name: str) -> Quantizer:
+        """The value a frame carries when the signal's raw field is written directly, as a
+        fault injector's SUBSTITUTE does (bench.runtime.tx_faults): rounded to the scale and
+        saturated to what the raw field holds, not to the DBC's [min|max]."""
+        signal = self.signal(message_name, signal_name)
+        bits = signal.length
+        lo, hi = (-(1 << (bits - 1)), (1 << (bits - 1)) - 1) if signal.is_signed else (
+            0, (1 << bits) - 1)  # fmt: skip
+        scale, offset = float(signal.scale), float(signal.offset)
+        ends = sorted((lo * scale + offset, hi * scale + offset))
+        return Quantizer(scale, offset, ends[0], ends[1])
+
     def cycle_time_s(self, message_name: str) -> float:
         """GenMsgCycleTime of a cyclic message in seconds; DbcError when it has none."""
         cycle_ms = self.message(message_name).cycle_time

@@ -53,9 +53,11 @@ Format (every time in s from the plant's start; see scenarios/*.toml)::
 The full car (vehicle = "full") takes its strategies from controller.full_car (skyhook_modal
 too); each criterion is judged on the runs of the corners it names, each corner's segments
 against that corner's. Its [[faults]] name the frames of the full car's FD profile
-(DAMPER_CMD4, SENS_CAR, DAMPER_STATE4; SUBSTITUTE with a signal such as PwmDutyRR) and run on
-the rig only (`bench run --live`, as BENCH_FAULT frames): the full car's SIL does not model
-them, so `bench run` without --live refuses such a file in one line.
+(DAMPER_CMD4, SENS_CAR, DAMPER_STATE4; SUBSTITUTE with a signal such as PwmDutyRR). Those on
+DAMPER_CMD4 (drop, delay, corrupt, freeze, a duty substituted) run in the full car's SIL as
+on the rig (SilFault, bench.sim.full_car_link); the others run on the rig only (RigFault:
+`bench run --live`, as BENCH_FAULT frames), so `bench run` without --live refuses a file with
+one of them in one line.
 
 A malformed file raises ConfigError naming the file and line: the TOML parser's line and
 column for syntax, the line of the offending key or table for a bad value.
@@ -67,7 +69,7 @@ import math
 import re
 import tomllib
 from collections.abc import Collection
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -75,6 +77,7 @@ from bench.analysis.segments import METRIC_INFO
 from bench.contract.errors import ConfigError
 from bench.sim.config import SilConfig
 from bench.sim.events import (
+    FULL_CAR_SIL_FAULT_TARGETS,
     SIL_FAULT_TARGETS,
     SIL_PARAM_NAMES,
     ParamChange,
@@ -181,7 +184,8 @@ class Scenario:
 
     @property
     def rig_faults(self) -> tuple[RigFault, ...]:
-        """The faults that run on the rig only (a full-car scenario's)."""
+        """The faults that run on the rig only (a full-car scenario's on frames other than
+        DAMPER_CMD4)."""
         return tuple(f for f in self.faults if isinstance(f, RigFault))
 
     def sil_config(self) -> SilConfig:
@@ -351,9 +355,12 @@ def _road_spec(road: Any, check: _Checker, vehicle: str) -> str:
     return spec
 
 
-def _rig_fault(check: _Checker, entry: dict[str, Any], i: int, at_s: float) -> RigFault:
+def _full_car_fault(
+    check: _Checker, entry: dict[str, Any], i: int, at_s: float
+) -> SilFault | RigFault:
     """A full-car scenario's fault, checked against the full car's FD profile the way
-    `bench fault` checks a spec (message, signal, amount)."""
+    `bench fault` checks a spec (message, signal, amount): a SilFault where the full car's SIL
+    models it (FULL_CAR_SIL_FAULT_TARGETS), else a RigFault."""
     from bench.contract.dbc import load_database
     from bench.contract.faults import parse_fault_spec
 
@@ -377,6 +384,8 @@ def _rig_fault(check: _Checker, entry: dict[str, Any], i: int, at_s: float) -> R
         parse_fault_spec(fault_action(fault), load_database(vehicle="full"), timed=False)
     except ConfigError as exc:
         raise check.fail(str(exc), "faults", i, "message") from None
+    if kind in FULL_CAR_SIL_FAULT_TARGETS.get(message, ()):
+        return SilFault(**{f.name: getattr(fault, f.name) for f in fields(RigFault)})
     return fault
 
 
@@ -467,7 +476,7 @@ def parse_scenario(text: str, path: Path) -> Scenario:
     for i, entry in enumerate(check.array(data, "faults")):
         check.keys(entry, FAULT_KEYS, "faults", i)
         if vehicle == "full":
-            faults.append(_rig_fault(check, entry, i, at(entry, "faults", i)))
+            faults.append(_full_car_fault(check, entry, i, at(entry, "faults", i)))
             continue
         message = check.member(
             entry, "message", "faults", i, SIL_FAULT_TARGETS,

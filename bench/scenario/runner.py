@@ -128,8 +128,9 @@ def run_scenario(
     elif scenario.vehicle == "full":
         if scenario.rig_faults:
             raise ConfigError(
-                f"{scenario.path}: its faults run on the rig only (the full car's SIL does not "
-                "model them): add --live"
+                f"{scenario.path}: its faults on "
+                f"{', '.join(sorted({f.message for f in scenario.rig_faults}))} run on the rig "
+                "only (the full car's SIL models those on DAMPER_CMD4): add --live"
             )
         full = run_full_car_scenario_sil(scenario)
         out_dir.mkdir(parents=True, exist_ok=True)

@@ -100,6 +100,14 @@ SIL_FAULT_TARGETS: dict[str, tuple[str, ...]] = {
 }
 """Fault kinds (DBC BENCH_FAULT.FaultKind names) the SIL applies, per frame of the loop."""
 
+FULL_CAR_SIL_FAULT_TARGETS: dict[str, tuple[str, ...]] = {
+    signals.DAMPER_CMD4: ("DROP", "DELAY", "CORRUPT_CRC", "FREEZE_COUNTER", "SUBSTITUTE"),
+}
+"""Fault kinds the full car's SIL applies: on its command frame (both profiles carry it); the
+full car's other frames take faults on the rig only (bench run --live)."""
+FULL_CAR_DUTY_SIGNALS = tuple(f"PwmDuty{c}" for c in signals.FULL_CAR_CORNERS)
+"""DAMPER_CMD4's duties, FL FR RL RR: what a SUBSTITUTE on it names."""
+
 _SAMPLE_FIELD = {name: i for i, (_, name) in enumerate(SENSOR_SIGNALS)}
 SENSOR_MESSAGES = tuple(dict.fromkeys(frame for frame, _ in SENSOR_SIGNALS))
 """Sensor signal name -> its position in SensorSample."""
@@ -115,8 +123,10 @@ class SilFault:
 
     DROP: the frame is lost. CORRUPT_CRC, FREEZE_COUNTER: it fails the receiver's E2E check
     (the ECU counts an invalid command; the controller discards a sensor frame, so it sends no
-    command for that sample). DELAY (DAMPER_CMD): ``amount`` ms, rounded to whole sensor
-    periods. SUBSTITUTE (sensor frames): ``signal`` reads ``amount`` (its unit).
+    command for that sample). DELAY (DAMPER_CMD, DAMPER_CMD4): ``amount`` ms, rounded to whole
+    sensor periods. SUBSTITUTE (sensor frames, and one duty of DAMPER_CMD4): ``signal`` reads
+    ``amount`` (its unit). DAMPER_CMD4 is the full car's (FULL_CAR_SIL_FAULT_TARGETS), the
+    others the quarter car's (SIL_FAULT_TARGETS).
     """
 
     at_s: float
@@ -128,10 +138,11 @@ class SilFault:
 
     def __post_init__(self) -> None:
         _check_time(self.at_s)
-        kinds = SIL_FAULT_TARGETS.get(self.message)
+        kinds = SIL_FAULT_TARGETS.get(self.message) or FULL_CAR_SIL_FAULT_TARGETS.get(self.message)
         if kinds is None:
             raise ConfigError(
-                f"SIL faults apply to {', '.join(SIL_FAULT_TARGETS)}, not {self.message!r}"
+                f"SIL faults apply to {', '.join(SIL_FAULT_TARGETS)} (the quarter car) and "
+                f"{', '.join(FULL_CAR_SIL_FAULT_TARGETS)} (the full car), not {self.message!r}"
             )
         if self.kind not in kinds:
             raise ConfigError(
@@ -144,12 +155,17 @@ class SilFault:
             raise ConfigError(f"fault amount must be finite, got {self.amount!r}")
         if self.kind == "DELAY" and self.amount < 0:
             raise ConfigError(f"DELAY needs an amount >= 0 ms, got {self.amount!r}")
-        names = _frame_signals(self.message)
+        names = FULL_CAR_DUTY_SIGNALS if self.full_car else _frame_signals(self.message)
         if self.kind == "SUBSTITUTE" and self.signal not in names:
             raise ConfigError(
                 f"SUBSTITUTE on {self.message} needs signal "
                 f"{' or '.join(names)}, got {self.signal!r}"
             )
+
+    @property
+    def full_car(self) -> bool:
+        """Whether the fault is on the full car's frame (else on the quarter car's)."""
+        return self.message in FULL_CAR_SIL_FAULT_TARGETS
 
 
 SilEvent = StrategyChange | ParamChange | SilFault

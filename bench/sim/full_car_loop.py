@@ -10,8 +10,10 @@ Timed events (:mod:`bench.sim.events`, the scenario runner's schedule) apply as 
 car's loop, at the start of a sensor period: a strategy change puts one law on all four
 corners, a controller parameter goes to every corner (FullCarController.set_param), an ECU
 parameter to every channel, a road parameter to every wheel's road from that period on
-(WheelRoads.with_param, as the plant node applies it). Faults on frames are not modelled in
-the full car's SIL (they run on the rig: ``bench up --vehicle full --fault``).
+(WheelRoads.with_param, as the plant node applies it). Faults on the command frame
+DAMPER_CMD4 apply as the ECU node receives them (:mod:`bench.sim.full_car_link`); faults on
+the full car's other frames run on the rig only (``bench up --vehicle full --fault``, or
+``bench run --live``).
 """
 
 from __future__ import annotations
@@ -26,13 +28,22 @@ from bench.contract.dbc import BenchDatabase, load_database
 from bench.contract.errors import ConfigError
 from bench.contract.signals import IdealState
 from bench.sim.config import Schedule
-from bench.sim.events import ParamChange, SilEvent, SilFault, Timeline
+from bench.sim.events import (
+    FULL_CAR_SIL_FAULT_TARGETS,
+    ParamChange,
+    SilEvent,
+    SilFault,
+    Timeline,
+)
 from bench.sim.full_car_config import (
+    DUTY_SIGNALS,
     FullCarSilConfig,
+    bus_signal,
     check_strategy,
     full_car_controller_params,
     full_car_quantizers,
 )
+from bench.sim.full_car_link import FullCarCommandLink
 from bench.sim.full_car_metrics import FullCarMetrics, full_car_metrics
 from controller.full_car import FULL_CAR_STRATEGIES, FullCarController, FullCarIdeal
 from ecu_sim.four_channel import FourChannelEcu
@@ -121,15 +132,17 @@ def run_full_car_sil(
 
     ``weighting``: second-order sections at the plant's step rate for the weighted figures
     (ISO 2631 Wk: ``bench.analysis.iso2631.wk_sos(1 / config.plant_step_s)``). ``events``:
-    strategy and parameter changes at given times (module docstring); they also record the
-    strategy and each channel's DamperState per step in the result.
+    strategy and parameter changes and faults on DAMPER_CMD4 at given times (module
+    docstring); they also record the strategy and each channel's DamperState per step in the
+    result.
     """
     check_strategy(strategy)
     for e in events:
-        if isinstance(e, SilFault):
+        if isinstance(e, SilFault) and not e.full_car:
             raise ConfigError(
-                f"a fault on {e.message} is not modelled in the full car's SIL; run it on the "
-                "rig (bench up --vehicle full --fault ..., or bench run --live)"
+                f"a fault on {e.message} is not modelled in the full car's SIL (it models "
+                f"{', '.join(FULL_CAR_SIL_FAULT_TARGETS)}); run it on the rig "
+                "(bench up --vehicle full --fault ..., or bench run --live)"
             )
     db = db or load_database(vehicle="full")
     schedule = config.schedule(db)
@@ -150,9 +163,11 @@ def run_full_car_sil(
     q_duty = [x.function() for x in q.duties] if config.quantize else None
     q_current = [x.function() for x in q.currents] if config.quantize else None
     trace = _Trace(timeline, ctrl, ecu) if events else None
+    substitute = [db.raw_quantizer(*bus_signal(db, n)).function() for n in DUTY_SIGNALS]
+    link = FullCarCommandLink(schedule.sensor_period_s, substitute if config.quantize else None)
     states, currents = _loop(
         schedule, z_grid, v_grid, plant, sensors, ctrl, ecu, q_duty, q_current, config.ideal_state,
-        trace,
+        trace, link,
     )  # fmt: skip
 
     div = schedule.div
@@ -189,18 +204,19 @@ def run_full_car_sil(
 class _Trace:
     """The events of a run applied period by period, and what they leave per period: the
     strategy (an index in FULL_CAR_STRATEGIES, -1 while the corners' laws differ) and each
-    channel's DamperState after the period's first ECU tick."""
+    channel's DamperState after the period's first ECU tick; ``faults``: those acting now."""
 
     def __init__(self, timeline: Timeline, ctrl: FullCarController, ecu: FourChannelEcu) -> None:
         self.timeline, self.ctrl, self.ecu = timeline, ctrl, ecu
         self.due = timeline.next_period()
         self.strategy: list[int] = []
         self.states: list[list[int]] = []
+        self.faults: tuple[SilFault, ...] = ()
 
     def before(self, period: int) -> None:
         """Apply the events due at the start of ``period``."""
         if period >= self.due:
-            self.timeline.apply(period, self.ctrl, self.ecu)
+            self.faults = self.timeline.apply(period, self.ctrl, self.ecu)
             self.due = self.timeline.next_period(period)
 
     def after_tick(self) -> None:
@@ -240,9 +256,11 @@ def _loop(
     q_current: list[Callable[[float], float]] | None,
     ideal_mode: bool,
     trace: _Trace | None = None,
+    link: FullCarCommandLink | None = None,
 ) -> tuple[list[float], list[list[float]]]:
     """The lockstep, period by period: the plant states (flat, 14 per step) and the four
-    currents per period."""
+    currents per period. Periods without a fault on DAMPER_CMD4 (nearly all) send the
+    controller's duties straight to the ECU."""
     states: list[float] = []
     currents: list[list[float]] = []
     keep_state = states.extend
@@ -275,7 +293,11 @@ def _loop(
         duties = ctrl_step(measured, ideal)
         if q_duty is not None:
             duties = [q(d) for q, d in zip(q_duty, duties, strict=True)]
-        current = ecu_step(duties)
+        if trace is not None and link is not None and (trace.faults or link.busy):
+            command, valid = link.command(k, duties, trace.faults)
+            current = ecu_step(command, valid)
+        else:
+            current = ecu_step(duties)
         if trace is not None:
             trace.after_tick()
         if q_current is not None:

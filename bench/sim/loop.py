@@ -30,6 +30,7 @@ from bench.sim.config import (
     ecu_params,
 )
 from bench.sim.events import (
+    SIL_FAULT_TARGETS,
     FaultedLink,
     ParamChange,
     SilEvent,
@@ -116,6 +117,12 @@ def run_sil(
             raise ConfigError(
                 f"unknown strategy {name!r} for the quarter car; choose from "
                 f"{', '.join(STRATEGY_NAMES)}"
+            )
+    for e in events:
+        if isinstance(e, SilFault) and e.full_car:
+            raise ConfigError(
+                f"{e.message} is the full car's frame; the quarter car's SIL faults apply to "
+                f"{', '.join(SIL_FAULT_TARGETS)}"
             )
     db = db or load_database()
     schedule = Schedule.of(config, db)

@@ -24,6 +24,11 @@ PATH = ROOT / "scenarios" / "full_car_live_short.toml"
 CORNERS = ("FL", "FR", "RL", "RR")
 
 LIVE_VS_SIL_REL = {"skyhook_modal": 0.025, "minimax": 0.045}
+RR_SHARE_BOUND = 0.0009
+"""The rear-right fail-safe share of the faulted scenario, live against SIL: 3 sensor periods
+(6 ms) of its 7 s. Measured: equal (0.141429, 990 of 7000 samples) in 2 of 2 runs; a SIL
+without the ECU's recovery (5 good commands, 10 ms: 0.0014) or its command timeout (20 ms:
+0.0029) falls outside."""
 """Live against SIL per corner and segment (RMS and Wk RMS body acceleration over the corner,
 wheel-load std): the quarter car's bounds (tests/e2e/test_scenarios_live.py), as each corner
 runs the quarter car's loop timing. Measured in two runs: skyhook_modal within 0.34 % and 0.30 %,
@@ -143,8 +148,8 @@ def test_a_rig_fault_of_a_full_car_scenario_fails_one_channel_safe(
 ) -> None:
     """A full-car scenario's fault runs on the rig as a BENCH_FAULT: an out-of-range rear-right
     duty for 1 s puts that channel alone in FAILSAFE (its fault window, about 1/7 of the run
-    after settle_s) and it recovers; without --live the file is refused (the SIL does not
-    model faults)."""
+    after settle_s) and it recovers; the same file in SIL (bench.sim.full_car_link) passes the
+    same criteria with the same share."""
     path = tmp_path / "faulted.toml"
     path.write_text(FAULTED)
     result = run_bench(["run", str(path), "--live", "--out", str(tmp_path / "out"), *bus_args],
@@ -157,5 +162,12 @@ def test_a_rig_fault_of_a_full_car_scenario_fails_one_channel_safe(
     shares = {s["run"][-2:]: s["metrics"]["failsafe_share"] for s in report["segments"]}
     print(f"fail-safe share per corner: {shares}")
     assert shares["RR"] > 0.1 and shares["FL"] == shares["FR"] == shares["RL"] == 0.0, shares
-    sil = run_bench(["run", str(path), "--out", str(tmp_path / "sil")])
-    assert sil.returncode == 2 and "faults run on the rig only" in sil.stderr, sil.stderr
+    sil = run_bench(["run", str(path), "--no-plots", "--out", str(tmp_path / "sil")])
+    assert sil.returncode == 0 and "all 5 criteria passed" in sil.stdout, sil.stdout + sil.stderr
+    offline = json.loads((tmp_path / "sil" / "report.json").read_text())
+    sil_shares = {s["run"][-2:]: s["metrics"]["failsafe_share"] for s in offline["segments"]}
+    print(f"fail-safe share per corner in SIL: {sil_shares}")
+    assert sil_shares["FL"] == sil_shares["FR"] == sil_shares["RL"] == 0.0, sil_shares
+    # SIL: RR fails safe from 4.02 s (the 20 ms command timeout) to 5.01 s (5 good commands):
+    # 0.99 s of the 7 s; live the same (RR_SHARE_BOUND)
+    assert abs(shares["RR"] - sil_shares["RR"]) <= RR_SHARE_BOUND, (shares, sil_shares)

@@ -5,6 +5,7 @@ with a line per corner."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -105,7 +106,7 @@ def test_road_and_ecu_parameters_apply_from_their_period() -> None:
     assert EcuParams().cmd_timeout_s > 0.0005
 
 
-def test_a_fault_is_refused_in_the_full_cars_sil() -> None:
+def test_a_quarter_car_fault_is_refused_in_the_full_cars_sil() -> None:
     fault = SilFault(at_s=1.0, message="DAMPER_CMD", kind="DROP", duration_s=0.1)
     with pytest.raises(ConfigError, match="not modelled in the full car's SIL"):
         run_full_car_sil(CONFIG, "skyhook", events=[fault])
@@ -151,17 +152,22 @@ FAULT = '\n[[faults]]\nat_s = 5.0\nduration_s = 0.1\nmessage = "{message}"\nkind
 
 
 def test_a_full_car_fault_names_a_frame_of_the_full_car() -> None:
+    """On DAMPER_CMD4 it is a SIL event (the full car's SIL models it); on another frame of
+    the full car a rig fault."""
     text = FULL.format(factor=0.6, corner="all")
     s = parse(text + FAULT.format(message="DAMPER_CMD4", kind="drop"))
-    assert s.events == s.schedule  # not a SIL event
-    (fault,) = s.rig_faults
+    assert s.rig_faults == ()
+    (fault,) = (e for e in s.events if isinstance(e, SilFault))
     assert (fault.message, fault.kind, fault.duration_s) == ("DAMPER_CMD4", "DROP", 0.1)
     sub = (
         text
         + FAULT.format(message="DAMPER_CMD4", kind="SUBSTITUTE")
         + ('signal = "PwmDutyRR"\namount = 102.3\n')
     )
-    assert parse(sub).rig_faults[0].signal == "PwmDutyRR"
+    assert [e.signal for e in parse(sub).events if isinstance(e, SilFault)] == ["PwmDutyRR"]
+    sensors = parse(text + FAULT.format(message="SENS_CAR", kind="drop"))
+    assert sensors.events == sensors.schedule  # not a SIL event
+    assert [(f.message, f.kind) for f in sensors.rig_faults] == [("SENS_CAR", "DROP")]
 
 
 @pytest.mark.parametrize(
@@ -186,7 +192,36 @@ def test_full_car_faults_in_sil_are_one_line_exit_2(
     )
     assert main(["run", str(path), "--no-plots", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "faults run on the rig only" in err[0] and "--live" in err[0], err
+    assert len(err) == 1 and "faults on SENS_CAR run on the rig only" in err[0], err
+    assert "--live" in err[0], err
+
+
+def test_a_command_fault_of_a_full_car_file_runs_in_sil(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An out-of-range RR duty for 1 s: RR alone fails safe, in the share of the run its fault
+    and the timeout and recovery give (bench run without --live)."""
+    path = tmp_path / "s.toml"
+    fault = FAULT.format(message="DAMPER_CMD4", kind="SUBSTITUTE").replace(
+        "duration_s = 0.1", "duration_s = 1.0"
+    )
+    path.write_text(
+        FULL.format(factor=0.6, corner="all") + fault + 'signal = "PwmDutyRR"\namount = 102.3\n'
+    )
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--no-plots", "--out", str(out)]) == 0
+    assert "SIL s RR" in capsys.readouterr().out
+
+    report = json.loads((out / "report.json").read_text())
+    shares = {
+        s["run"][-2:]: s["metrics"]["failsafe_share"]
+        for s in report["segments"]
+        if s["strategy"] == "skyhook_modal"
+    }
+    # the segment from 4 s (+1 s switch settle) to 8 s: 3 s; RR in FAILSAFE from 5.02 s to
+    # about 6.01 s
+    assert shares["FL"] == shares["FR"] == shares["RL"] == 0.0, shares
+    assert shares["RR"] == pytest.approx((1.0 - 0.02 + 0.01) / 3.0, abs=0.004), shares
 
 
 # --------------------------------------------------------------------------- bench run
