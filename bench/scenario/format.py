@@ -65,13 +65,14 @@ column for syntax, the line of the offending key or table for a bad value.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import tomllib
 from collections.abc import Collection
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from bench.analysis.segments import METRIC_INFO
 from bench.contract.errors import ConfigError
@@ -91,6 +92,9 @@ from controller.strategies import STRATEGY_NAMES
 from rt_plant.full_car import CORNERS, FullCarParams
 from rt_plant.road import make_road
 from rt_plant.road_wheels import make_wheel_roads
+
+if TYPE_CHECKING:
+    from bench.contract.dbc import BenchDatabase
 
 TOP_KEYS = {
     "name", "description", "vehicle", "duration_s", "settle_s", "switch_settle_s", "strategy",
@@ -361,7 +365,6 @@ def _full_car_fault(
     """A full-car scenario's fault, checked against the full car's FD profile the way
     `bench fault` checks a spec (message, signal, amount): a SilFault where the full car's SIL
     models it (FULL_CAR_SIL_FAULT_TARGETS), else a RigFault."""
-    from bench.contract.dbc import load_database
     from bench.contract.faults import parse_fault_spec
 
     message = check.text(entry, "message", "faults", i)
@@ -372,21 +375,32 @@ def _full_car_fault(
         raise check.fail(
             f"fault kind {kind!r}: choose from {', '.join(FAULT_ACTIONS)}", "faults", i, "kind"
         )
-    fault = RigFault(
-        at_s=at_s,
-        message=message,
-        kind=kind,
-        duration_s=check.number(entry, "duration_s", "faults", i, positive=True),
-        amount=check.number(entry, "amount", "faults", i, default=0.0) or 0.0,
-        signal=check.text(entry, "signal", "faults", i, default="") or "",
-    )
+    fault = RigFault(at_s=at_s, message=message, kind=kind, **_fault_values(check, entry, i))
     try:
-        parse_fault_spec(fault_action(fault), load_database(vehicle="full"), timed=False)
+        parse_fault_spec(fault_action(fault), _full_car_db(), timed=False)
     except ConfigError as exc:
         raise check.fail(str(exc), "faults", i, "message") from None
     if kind in FULL_CAR_SIL_FAULT_TARGETS.get(message, ()):
         return SilFault(**{f.name: getattr(fault, f.name) for f in fields(RigFault)})
     return fault
+
+
+def _fault_values(check: _Checker, entry: dict[str, Any], i: int) -> dict[str, Any]:
+    """A [[faults]] entry's duration, amount and signal, checked (both vehicles' faults)."""
+    return {
+        "duration_s": check.number(entry, "duration_s", "faults", i, positive=True),
+        "amount": check.number(entry, "amount", "faults", i, default=0.0) or 0.0,
+        "signal": check.text(entry, "signal", "faults", i, default="") or "",
+    }
+
+
+@functools.lru_cache(maxsize=1)
+def _full_car_db() -> BenchDatabase:
+    """The full car's FD profile, which a full-car scenario's faults are checked against
+    (loaded once, not once per fault)."""
+    from bench.contract.dbc import load_database
+
+    return load_database(vehicle="full")
 
 
 def parse_scenario(text: str, path: Path) -> Scenario:
@@ -484,15 +498,9 @@ def parse_scenario(text: str, path: Path) -> Scenario:
         )  # fmt: skip
         kind = (check.text(entry, "kind", "faults", i) or "").upper()
         try:
+            at_s = at(entry, "faults", i)
             faults.append(
-                SilFault(
-                    at_s=at(entry, "faults", i),
-                    message=message,
-                    kind=kind,
-                    duration_s=check.number(entry, "duration_s", "faults", i, positive=True),
-                    amount=check.number(entry, "amount", "faults", i, default=0.0) or 0.0,
-                    signal=check.text(entry, "signal", "faults", i, default="") or "",
-                )
+                SilFault(at_s=at_s, message=message, kind=kind, **_fault_values(check, entry, i))
             )
         except ConfigError as exc:
             raise check.fail(str(exc), "faults", i, "kind") from None
