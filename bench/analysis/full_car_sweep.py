@@ -115,14 +115,7 @@ class FullCarSweepSpec(DwellExcitation):
 
     def config(self) -> FullCarSilConfig:
         """The FullCarSilConfig every dwell shares."""
-        return FullCarSilConfig(
-            duration_s=self.settle_s + self.window_s,
-            settle_s=self.settle_s,
-            sensors=self.sensors,
-            seed=self.seed,
-            ideal_state=self.ideal_state,
-            vehicle=self.vehicle,
-        )
+        return FullCarSilConfig(**self.dwell_settings(), vehicle=self.vehicle)
 
 
 @dataclass

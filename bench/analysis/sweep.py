@@ -112,6 +112,16 @@ class DwellExcitation:
         if not (self.settle_s >= 0 and self.window_s > 0):
             raise ConfigError("settle must be >= 0 s and the window > 0 s")
 
+    def dwell_settings(self) -> dict[str, Any]:
+        """The SIL settings every dwell shares (SilConfig's and FullCarSilConfig's names)."""
+        return {
+            "duration_s": self.settle_s + self.window_s,
+            "settle_s": self.settle_s,
+            "sensors": self.sensors,
+            "seed": self.seed,
+            "ideal_state": self.ideal_state,
+        }
+
     def amplitude_at(self, f_hz: float) -> float:
         """Road amplitude (m) of the dwell at f_hz."""
         if self.velocity_mps is not None:
@@ -138,13 +148,7 @@ class SweepSpec(DwellExcitation):
 
     def config(self) -> SilConfig:
         """The SilConfig every dwell shares."""
-        return SilConfig(
-            duration_s=self.settle_s + self.window_s,
-            settle_s=self.settle_s,
-            sensors=self.sensors,
-            seed=self.seed,
-            ideal_state=self.ideal_state,
-        )
+        return SilConfig(**self.dwell_settings())
 
 
 @dataclass

@@ -5,6 +5,7 @@ host) and a port unique to each test, so tests never hear each other."""
 
 from __future__ import annotations
 
+import json
 import os
 import random
 import subprocess
@@ -60,6 +61,26 @@ def wait_until_up(bus_args: list[str], timeout_s: float = 60.0) -> None:
             return
         time.sleep(0.5)
     raise AssertionError("the bench did not come up")
+
+
+def run_live_scenario(
+    path: Path, out: Path, bus_args: list[str]
+) -> subprocess.CompletedProcess[str]:
+    """`bench run PATH --live --out OUT`, once more when the first run had ECU fail-safe in a
+    segment: a host stall beyond the ECU's 20 ms command timeout makes a run that is no
+    comparison of the physics (a clean-clone CI run once had 1.3 % of the quarter car's
+    MiniMax segment in fail-safe, and MiniMax came 5.2 % off). The second run is final."""
+    for attempt in (1, 2):
+        result = run_bench(["run", str(path), "--live", "--out", str(out), *bus_args],
+                           timeout_s=180)  # fmt: skip
+        if result.returncode != 0 or attempt == 2:
+            break
+        segments = json.loads((out / "report.json").read_text())["segments"]
+        worst = max(s["metrics"]["failsafe_share"] for s in segments)
+        if worst == 0.0:
+            break
+        print(f"live run 1 had ECU fail-safe in {worst:.1%} of a segment: running again")
+    return result
 
 
 def private_bus_args() -> list[str]:

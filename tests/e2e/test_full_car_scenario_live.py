@@ -16,7 +16,7 @@ from bench.analysis.segments import segments
 from bench.contract.dbc import load_database
 from bench.scenario.format import load_scenario
 from bench.scenario.runner import run_full_car_scenario_sil
-from tests.e2e.conftest import ROOT, run_bench
+from tests.e2e.conftest import ROOT, run_bench, run_live_scenario
 
 pytestmark = pytest.mark.e2e
 DB = load_database(vehicle="full")
@@ -43,18 +43,7 @@ def test_live_full_car_scenario_agrees_with_sil_at_every_corner(
     tmp_path: Path, bus_args: list[str]
 ) -> None:
     out = tmp_path / "live"
-    # As the quarter car's live scenario test: a run with ECU fail-safe (a host stall beyond
-    # the 20 ms command timeout) is no comparison of the physics, so it runs once more.
-    for attempt in (1, 2):
-        result = run_bench(["run", str(PATH), "--live", "--out", str(out), *bus_args],
-                           timeout_s=180)  # fmt: skip
-        if result.returncode != 0 or attempt == 2:
-            break
-        shares = [s["metrics"]["failsafe_share"]
-                  for s in json.loads((out / "report.json").read_text())["segments"]]  # fmt: skip
-        if max(shares) == 0.0:
-            break
-        print(f"live run 1 had ECU fail-safe in {max(shares):.1%} of a segment: running again")
+    result = run_live_scenario(PATH, out, bus_args)  # once more after a fail-safe stall
     assert result.returncode == 0, result.stdout + result.stderr
     assert "bench run: all 2 criteria passed" in result.stdout, result.stdout
     report = json.loads((out / "report.json").read_text())

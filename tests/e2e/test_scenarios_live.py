@@ -17,7 +17,7 @@ from bench.analysis.segments import segments
 from bench.contract.dbc import load_database
 from bench.scenario.format import load_scenario
 from bench.scenario.runner import run_scenario_sil
-from tests.e2e.conftest import ROOT, run_bench, start_bench, wait_until_up
+from tests.e2e.conftest import ROOT, run_bench, run_live_scenario, start_bench, wait_until_up
 
 pytestmark = pytest.mark.e2e
 DB = load_database()
@@ -39,22 +39,11 @@ def test_live_scenario_report_agrees_with_sil(tmp_path: Path, bus_args: list[str
     path = ROOT / "scenarios" / "live_short.toml"
     out = tmp_path / "live"
     # Default scheduling, as the bounds below were measured (no fail-safe in any run). A run
-    # in which the ECU went to fail-safe (a host stall over its 20 ms command timeout: a
-    # clean-clone CI run had 1.3 % of the MiniMax segment, and MiniMax came 5.2 % off) is no
-    # comparison of the physics: then the scenario runs once more, and that run must be clean
-    # and agree. (SCHED_FIFO did not help: with every process at FIFO 10 runs failed more
-    # often, and with only the nodes at FIFO 10, `--node-arg=--rt-priority=10`, the
-    # controller's acknowledgements reached bench run after its 2 s timeout.)
-    for attempt in (1, 2):
-        result = run_bench(["run", str(path), "--live", "--out", str(out), *bus_args],
-                           timeout_s=180)  # fmt: skip
-        if result.returncode != 0 or attempt == 2:
-            break
-        shares = [s["metrics"]["failsafe_share"]
-                  for s in json.loads((out / "report.json").read_text())["segments"]]  # fmt: skip
-        if max(shares) == 0.0:
-            break
-        print(f"live run 1 had ECU fail-safe in {max(shares):.1%} of a segment: running again")
+    # in which the ECU went to fail-safe is run once more (run_live_scenario), and that run
+    # must be clean and agree. (SCHED_FIFO did not help: with every process at FIFO 10 runs
+    # failed more often, and with only the nodes at FIFO 10, `--node-arg=--rt-priority=10`,
+    # the controller's acknowledgements reached bench run after its 2 s timeout.)
+    result = run_live_scenario(path, out, bus_args)
     assert result.returncode == 0, result.stdout + result.stderr
     assert "metrics from plant truth (PLANT_TRUTH frames)" in result.stdout
     assert "bench run: all 3 criteria passed" in result.stdout

@@ -14,12 +14,12 @@ import pytest
 from bench.cli import main
 from bench.contract.errors import ConfigError
 from bench.contract.signals import DamperState
-from bench.scenario.format import Scenario, parse_scenario
 from bench.sim.events import ParamChange, SilFault, StrategyChange
 from bench.sim.full_car_config import FullCarSilConfig
 from bench.sim.full_car_loop import run_full_car_sil
 from controller.full_car import FULL_CAR_STRATEGIES
 from ecu_sim.driver import EcuParams
+from tests.unit.scenario.scenario_text import error_of, parse
 
 ROOT = Path(__file__).resolve().parents[3]
 EXAMPLE = ROOT / "scenarios" / "full_car_comfort_1p3hz.toml"
@@ -47,18 +47,6 @@ factor = {factor}
 corner = "{corner}"
 name = "modal comfort"
 """
-
-
-def parse(text: str) -> Scenario:
-    return parse_scenario(text, Path("s.toml"))
-
-
-def error_of(text: str) -> str:
-    with pytest.raises(ConfigError) as info:
-        parse(text)
-    message = str(info.value)
-    assert "\n" not in message
-    return message
 
 
 # --------------------------------------------------------------------------- the SIL's events

@@ -12,15 +12,15 @@ import pytest
 from bench.analysis.runs import run_from_sil
 from bench.analysis.segments import segments
 from bench.cli import main
-from bench.contract.errors import ConfigError
 from bench.contract.signals import DamperState
-from bench.scenario.format import Scenario, load_scenario, parse_scenario
+from bench.scenario.format import load_scenario, parse_scenario
 from bench.scenario.judge import judge, whole_run
 from bench.scenario.runner import run_scenario_sil
 from bench.sim.config import SilConfig
 from bench.sim.events import ParamChange, SilFault, StrategyChange
 from bench.sim.loop import run_sil
 from controller.strategies import STRATEGY_IDS
+from tests.unit.scenario.scenario_text import error_of
 
 ROOT = Path(__file__).resolve().parents[3]
 EXAMPLES = sorted((ROOT / "scenarios").glob("*.toml"))
@@ -38,18 +38,6 @@ segment = "skyhook"
 metric = "body_accel_rms_mps2"
 max = {limit}
 """
-
-
-def parse(text: str) -> Scenario:
-    return parse_scenario(text, Path("s.toml"))
-
-
-def error_of(text: str) -> str:
-    with pytest.raises(ConfigError) as info:
-        parse(text)
-    message = str(info.value)
-    assert "\n" not in message
-    return message
 
 
 # --------------------------------------------------------------------------- parsing
