@@ -38,7 +38,7 @@ from controller.core import ControllerParams
 from controller.full_car import FULL_CAR_STRATEGIES, FullCarController, FullCarControllerParams
 from controller.node import REQUEST_LAPSE_CYCLES, ControllerNode
 
-DUTY_SIGNALS = tuple(f"PwmDuty{c}" for c in signals.FULL_CAR_CORNERS)
+DUTY_SIGNALS = signals.FULL_CAR_DUTY_SIGNALS
 REQUEST_SIGNALS = tuple(f"Request{c}" for c in signals.FULL_CAR_CORNERS)
 TRACE_HEADER = (
     "step,counter,rx_ns,"

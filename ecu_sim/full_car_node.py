@@ -28,7 +28,7 @@ from ecu_sim.driver import EcuParams
 from ecu_sim.four_channel import FourChannelEcu
 from ecu_sim.node import FAULT_SIGNALS, EcuNode
 
-DUTY_SIGNALS = tuple(f"PwmDuty{c}" for c in signals.FULL_CAR_CORNERS)
+DUTY_SIGNALS = signals.FULL_CAR_DUTY_SIGNALS
 
 
 class FourChannelDriver:

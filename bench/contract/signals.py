@@ -111,6 +111,8 @@ FULL_CAR_CORNERS = ("FL", "FR", "RL", "RR")
 FULL_CAR_BODY_SENSOR_CORNERS = ("FL", "FR", "RL")
 """The corners the three body accelerometers sit over."""
 DAMPER_CMD4 = "DAMPER_CMD4"
+FULL_CAR_DUTY_SIGNALS = tuple(f"PwmDuty{c}" for c in FULL_CAR_CORNERS)
+"""DAMPER_CMD4's four duties (%), FL FR RL RR."""
 FULL_CAR_REQUIRED_MESSAGES: dict[str, tuple[str, ...]] = {
     BENCH_CTRL: REQUIRED_SIGNALS[BENCH_CTRL],
     BENCH_FAULT: REQUIRED_SIGNALS[BENCH_FAULT],
@@ -119,7 +121,7 @@ FULL_CAR_REQUIRED_MESSAGES: dict[str, tuple[str, ...]] = {
         "Counter",
         "EchoSensorCounter",
         "Strategy",
-        *(f"PwmDuty{c}" for c in FULL_CAR_CORNERS),
+        *FULL_CAR_DUTY_SIGNALS,
     ),
     PLANT_STATUS: REQUIRED_SIGNALS[PLANT_STATUS],
     ECU_STATUS: REQUIRED_SIGNALS[ECU_STATUS],
@@ -144,7 +146,7 @@ FULL_CAR_CHANNEL_SIGNALS: tuple[str, ...] = (
 """Each damper channel's state signals, <name><corner> in the DBC."""
 FULL_CAR_SIGNALS: tuple[str, ...] = (
     *FULL_CAR_SENSOR_SIGNALS,
-    *(f"PwmDuty{c}" for c in FULL_CAR_CORNERS),
+    *FULL_CAR_DUTY_SIGNALS,
     *(f"{s}{c}" for c in FULL_CAR_CORNERS for s in FULL_CAR_CHANNEL_SIGNALS),
 )
 """Every signal of the full car's loop, each in exactly one cyclic message of a full-car DBC."""
@@ -154,7 +156,7 @@ FULL_CAR_STATE_SIGNALS: tuple[str, ...] = tuple(
 """The four damper channels' state signals, channel by channel."""
 FULL_CAR_RECEIVED_SIGNALS: dict[str, tuple[str, ...]] = {
     "PLANT": FULL_CAR_STATE_SIGNALS,
-    "ECU": tuple(f"PwmDuty{c}" for c in FULL_CAR_CORNERS),
+    "ECU": FULL_CAR_DUTY_SIGNALS,
     "CTRL": FULL_CAR_SENSOR_SIGNALS,
 }
 """The full car's RECEIVED_CYCLIC, by signal: each node reads (with an E2E receive check) the

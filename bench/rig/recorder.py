@@ -100,8 +100,7 @@ class RecordSink:
         self.path = path
         self.flush_s = flush_s
         self.frames = 0
-        if ".mf4" in (s.lower() for s in path.suffixes):
-            deferred_mf4.enable()
+        deferred_mf4.enable_for(path)
         try:
             self.writer: Any = can.Logger(path)
             if type(self.writer).__name__ == "MF4Writer":

@@ -23,10 +23,11 @@ import importlib.machinery
 import importlib.util
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-__all__ = ["enable", "install", "installed"]
+__all__ = ["enable", "enable_for", "install", "installed"]
 
 _MODULE = "can.io.mf4"
 _HIDDEN = "asammdf"
@@ -94,6 +95,13 @@ def install() -> None:
         return
     _State.deferred = True
     sys.meta_path.insert(0, _Finder())
+
+
+def enable_for(path: str | Path) -> None:
+    """:func:`enable` when ``path`` names a .mf4 file (also .MF4, and .mf4 before another
+    suffix); nothing otherwise."""
+    if ".mf4" in (s.lower() for s in Path(path).suffixes):
+        enable()
 
 
 def enable() -> None:

@@ -27,8 +27,7 @@ def iter_log(path: str | Path) -> Generator[can.Message, None, None]:
     if not p.is_file():
         raise ConfigError(f"{p}: no such log file")
     count = 0
-    if ".mf4" in (s.lower() for s in p.suffixes):
-        deferred_mf4.enable()
+    deferred_mf4.enable_for(p)
     try:
         reader = can.LogReader(str(p))
     except Exception as exc:  # python-can's readers raise any type for a bad header

@@ -105,8 +105,6 @@ FULL_CAR_SIL_FAULT_TARGETS: dict[str, tuple[str, ...]] = {
 }
 """Fault kinds the full car's SIL applies: on its command frame (both profiles carry it); the
 full car's other frames take faults on the rig only (bench run --live)."""
-FULL_CAR_DUTY_SIGNALS = tuple(f"PwmDuty{c}" for c in signals.FULL_CAR_CORNERS)
-"""DAMPER_CMD4's duties, FL FR RL RR: what a SUBSTITUTE on it names."""
 
 _SAMPLE_FIELD = {name: i for i, (_, name) in enumerate(SENSOR_SIGNALS)}
 SENSOR_MESSAGES = tuple(dict.fromkeys(frame for frame, _ in SENSOR_SIGNALS))
@@ -155,7 +153,7 @@ class SilFault:
             raise ConfigError(f"fault amount must be finite, got {self.amount!r}")
         if self.kind == "DELAY" and self.amount < 0:
             raise ConfigError(f"DELAY needs an amount >= 0 ms, got {self.amount!r}")
-        names = FULL_CAR_DUTY_SIGNALS if self.full_car else _frame_signals(self.message)
+        names = signals.FULL_CAR_DUTY_SIGNALS if self.full_car else _frame_signals(self.message)
         if self.kind == "SUBSTITUTE" and self.signal not in names:
             raise ConfigError(
                 f"SUBSTITUTE on {self.message} needs signal "

@@ -21,7 +21,8 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Callable, Sequence
 
-from bench.sim.events import FULL_CAR_DUTY_SIGNALS, SilFault
+from bench.contract.signals import FULL_CAR_DUTY_SIGNALS
+from bench.sim.events import SilFault
 
 __all__ = ["FullCarCommandLink"]
 

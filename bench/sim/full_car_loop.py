@@ -163,8 +163,10 @@ def run_full_car_sil(
     q_duty = [x.function() for x in q.duties] if config.quantize else None
     q_current = [x.function() for x in q.currents] if config.quantize else None
     trace = _Trace(timeline, ctrl, ecu) if events else None
-    substitute = [db.raw_quantizer(*bus_signal(db, n)).function() for n in DUTY_SIGNALS]
-    link = FullCarCommandLink(schedule.sensor_period_s, substitute if config.quantize else None)
+    link = None
+    if trace is not None:  # a fault on DAMPER_CMD4 may come: how a substituted duty arrives
+        raw = [db.raw_quantizer(*bus_signal(db, n)).function() for n in DUTY_SIGNALS]
+        link = FullCarCommandLink(schedule.sensor_period_s, raw if config.quantize else None)
     states, currents = _loop(
         schedule, z_grid, v_grid, plant, sensors, ctrl, ecu, q_duty, q_current, config.ideal_state,
         trace, link,
