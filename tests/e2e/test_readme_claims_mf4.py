@@ -59,13 +59,16 @@ def by_frame(frames: list[tuple[float, int, bytes]], t0: float, t1: float) -> di
     return out
 
 
-def test_mf4_recordings_match_a_simultaneous_log(tmp_path: Path) -> None:
+def _record(tmp: Path) -> tuple[list, list, list]:
+    """A bench up recording up.mf4 while `bench record` writes rec.mf4 and rec.log: the
+    frames of the three files."""
+    tmp.mkdir(parents=True, exist_ok=True)
     port = random.Random().randrange(40000, 60000)
     bus_args = ["--interface", "udp_multicast", "--channel", "239.192.77.1",
                 "--bus-kwargs", f"port={port}", "hop_limit=0"]  # fmt: skip
-    up_mf4, rec_mf4, rec_log = tmp_path / "up.mf4", tmp_path / "rec.mf4", tmp_path / "rec.log"
+    up_mf4, rec_mf4, rec_log = tmp / "up.mf4", tmp / "rec.mf4", tmp / "rec.log"
     env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
-    with running_bench(["--record", str(up_mf4)], bus_args, tmp_path):
+    with running_bench(["--record", str(up_mf4)], bus_args, tmp):
         argv = [sys.executable, "-m", "bench", "record", "--duration", f"{RECORD_S:g}", *bus_args]
         procs = [
             subprocess.Popen(
@@ -81,10 +84,35 @@ def test_mf4_recordings_match_a_simultaneous_log(tmp_path: Path) -> None:
             _, err = p.communicate(timeout=120)
             assert p.returncode == 0, err
         time.sleep(0.5)
-    up, rec, log = mf4_frames(up_mf4), mf4_frames(rec_mf4), log_frames(rec_log)
-    # The seconds all three recorded, less 0.5 s at either end.
+    return mf4_frames(up_mf4), mf4_frames(rec_mf4), log_frames(rec_log)
+
+
+def _window(up: list, rec: list, log: list) -> tuple[float, float]:
+    """The seconds all three recorded, less 0.5 s at either end."""
     t0 = max(up[0][0], rec[0][0], log[0][0]) + 0.5
     t1 = min(up[-1][0], rec[-1][0], log[-1][0]) - 0.5
+    return t0, t1
+
+
+def _log_lost(up: list, rec: list, log: list, t0: float, t1: float) -> int:
+    """Frames both .mf4 files hold more often than the .log: the reference itself lost them
+    (two independent receivers agree against it)."""
+    a, b, ref = by_frame(up, t0, t1), by_frame(rec, t0, t1), by_frame(log, t0, t1)
+    return sum(max(0, min(len(a[k]), len(b.get(k, ()))) - len(ref.get(k, ()))) for k in a)
+
+
+def test_mf4_recordings_match_a_simultaneous_log(tmp_path: Path) -> None:
+    # The .log of `bench record` is the reference. A run in which it lost frames that both
+    # .mf4 files hold (a receiver-side loss on udp_multicast, as bench up's own recording once
+    # had: UP_LOSS) is no comparison of the formats, so it runs once more; that run is final.
+    # Seen once in a clean-clone CI run (stop 25): an "extra" frame in up.mf4 against the .log.
+    for attempt in (1, 2):
+        up, rec, log = _record(tmp_path / f"run{attempt}")
+        t0, t1 = _window(up, rec, log)
+        lost = _log_lost(up, rec, log, t0, t1)
+        if not lost or attempt == 2:
+            break
+        print(f"run 1: the .log lacks {lost} frames both .mf4 files hold: running again")
     assert t1 - t0 > 2.0, (t0, t1)
     inner = by_frame(log, t0, t1)
     count = sum(len(v) for v in inner.values())
@@ -98,7 +126,8 @@ def test_mf4_recordings_match_a_simultaneous_log(tmp_path: Path) -> None:
             # UP_LOSS below: what bench up's recording may lack, in one gap; never an extra.
             assert n_got >= (1.0 - UP_LOSS) * count, (name, n_got, count)
             assert got.keys() <= inner.keys(), name
-            assert all(len(v) <= len(inner[k]) for k, v in got.items()), name
+            extra = _extra(got, inner, t0)
+            assert not extra, (name, extra, "log gaps (s after t0, ms):", _gaps(log, t0))
             times = np.sort([t for v in got.values() for t in v])
             gaps = np.diff(times)
             assert (gaps > 0.02).sum() <= 1, (name, gaps[gaps > 0.02])
@@ -116,6 +145,24 @@ def test_mf4_recordings_match_a_simultaneous_log(tmp_path: Path) -> None:
             for k, v in inner.items()
         )  # fmt: skip
         assert drift < 2e-6, (name, drift)
+
+
+def _extra(got: dict, inner: dict, t0: float) -> list[tuple[str, int, int, list[float]]]:
+    """(id, count in got, count in the .log, got's times in s after t0) of every frame that
+    got holds more often than the .log."""
+    return [
+        (hex(k[0]), len(v), len(inner[k]), [round(t - t0, 4) for t in v][:6])
+        for k, v in got.items()
+        if len(v) > len(inner[k])
+    ][:5]
+
+
+def _gaps(frames: list[tuple[float, int, bytes]], t0: float) -> list[tuple[float, float]]:
+    """The five longest silences of a recording: (start in s after t0, length in ms)."""
+    times = np.array([t for t, _, _ in frames])
+    dt = np.diff(times)
+    worst = np.argsort(dt)[-5:][::-1]
+    return [(round(float(times[i] - t0), 4), round(float(dt[i]) * 1e3, 2)) for i in worst]
 
 
 UP_LOSS = 0.05
