@@ -17,6 +17,12 @@ if TYPE_CHECKING:
     from bench.runtime.bus import BusConfig
 
 
+OWN_END_MARGIN_S = 15.0
+"""`bench up` is started with --duration of the scenario's duration plus this (s), so that it
+ends on its own when the runner cannot stop it (killed with SIGKILL, or by a caller's
+timeout); the runner stops it with SIGINT at the scenario's end well before."""
+
+
 class _PlantClock:
     """The plant's time from its sample counters as frames arrive (bench.contract.e2e.SampleIndex
     on the frames' receive timestamps: the kernel's, so a stalled reader does not see false
@@ -27,7 +33,7 @@ class _PlantClock:
         self._unwrap = SampleIndex(period_s)
 
     def feed(self, counter: int, stamp_s: float) -> None:
-        """A SENS_ACCEL frame with alive counter ``counter`` received at ``stamp_s`` (s, epoch)."""
+        """A clock frame with alive counter ``counter`` received at ``stamp_s`` (s, epoch)."""
         self._unwrap.feed(counter, stamp_s)
 
     def now_s(self) -> float:
@@ -39,6 +45,27 @@ class _PlantClock:
             return -math.inf
         ahead = min(max(time.time() - self._unwrap.last_stamp_s, 0.0), 0.05)
         return index * self._period_s + ahead
+
+
+def _clock_frame(scenario: Scenario, db: Any) -> tuple[str, str]:
+    """(the frame whose sample counter times the run, the sensor frame): the plant's truth
+    frame (PLANT_TRUTH, the full car's PLANT_TRUTH4; `bench up --publish-truth` sends it at
+    every sensor sample), so that a fault on the sensor frame (a DROP, a frozen counter) does
+    not stop or skew the runner's clock; the sensor frame when the scenario faults the truth
+    frame; ConfigError in one line when it faults both."""
+    from bench.contract import signals as sig
+
+    full = scenario.vehicle == "full"
+    sensor = db.signal_message("BodyAccelFL") if full else sig.SENS_ACCEL
+    truth = db.truth_messages()[0] if full else sig.PLANT_TRUTH
+    faulted = {f.message for f in scenario.faults}
+    for name in (truth, sensor):
+        if name not in faulted:
+            return name, sensor
+    raise ConfigError(
+        f"a live scenario times its run by the plant's {truth} or {sensor} frames: "
+        "fault one of them, not both"
+    )
 
 
 def _timed_faults(scenario: Scenario) -> list[tuple[float, str]]:
@@ -63,8 +90,9 @@ def run_scenario_live(
     """Run the scenario on the live bench: `bench up --record --publish-truth` as a process on
     the bus of `config`; the schedule, parameter changes and faults (BENCH_FAULT, and a
     ``clear:MESSAGE`` when a fault's duration ends) sent through bench.rig.client at their
-    plant times (from the first sensor frame on: SENS_ACCEL, the full car's SENS_CAR), each
-    waiting for its acknowledgement; a full-car scenario runs `bench up --vehicle full`.
+    plant times (the sample counters of the plant's truth frames, or of its sensor frames
+    when the scenario faults the truth frame: _clock_frame), each waiting for its
+    acknowledgement; a full-car scenario runs `bench up --vehicle full`.
     Stops the rig once the plant has run duration_s. `node_args` go to every node process
     (bench up --node-arg, e.g. --rt-priority=10). Returns the recording's path."""
     import signal as os_signal
@@ -87,6 +115,7 @@ def run_scenario_live(
         raise ConfigError("ideal_state is a SIL-only reference mode: run without --live")
     full = scenario.vehicle == "full"
     db = load_database(vehicle="full") if full else load_database()
+    clock_frame, sensor_frame = _clock_frame(scenario, db)
     out_dir.mkdir(parents=True, exist_ok=True)
     recording = out_dir / "run.log"
     if recording.exists():
@@ -98,6 +127,7 @@ def run_scenario_live(
         "--strategy", scenario.strategy, "--road", scenario.road,
         "--sensors", scenario.sensors, "--seed", str(scenario.seed),
         "--startup-timeout", f"{startup_timeout_s:g}", *(("--vehicle", "full") if full else ()),
+        "--duration", f"{scenario.duration_s + OWN_END_MARGIN_S:g}",
         *(f"--node-arg={arg}" for arg in node_args), *config.to_argv(),
     ]  # fmt: skip
     bus = open_bus(config)
@@ -106,17 +136,16 @@ def run_scenario_live(
     proc = subprocess.Popen(argv, stdout=up_out, stderr=subprocess.STDOUT, env=child_env())
     say(f"bench run: bench up started (pid {proc.pid}); recording {recording}")
     try:
-        sensor_frame = db.signal_message("BodyAccelFL") if full else sig.SENS_ACCEL
         clock = _PlantClock(db.cycle_time_s(sensor_frame))
-        sens_id = db.message(sensor_frame).frame_id
+        clock_id = db.message(clock_frame).frame_id
         status_ids = {db.message(sig.STATUS_MESSAGE_OF_NODE[n]).frame_id for n in ("ECU", "CTRL")}
 
         def listen(timeout_s: float) -> int | None:
-            """One frame (its id) from the bus; sensor frames move the plant clock on."""
+            """One frame (its id) from the bus; the clock frames move the plant clock on."""
             msg = client.recv(timeout_s)
             if msg is None:
                 return None
-            if msg.arbitration_id == sens_id:
+            if msg.arbitration_id == clock_id:
                 clock.feed(frame_counter(msg.data), msg.timestamp)
             return msg.arbitration_id
 
