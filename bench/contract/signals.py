@@ -135,6 +135,14 @@ FULL_CAR_SENSOR_SIGNALS: tuple[str, ...] = (
     *(f"WheelLoad{c}" for c in FULL_CAR_CORNERS),
 )
 """The fifteen sensors, in the order of rt_plant.full_car_sensors.FULL_CAR_SENSOR_CHANNELS."""
+FULL_CAR_SENSOR_FRAMES: tuple[str, ...] = (
+    "SENS_CAR",
+    "SENS_BODY",
+    *(f"SENS_{c}" for c in FULL_CAR_CORNERS),
+)
+"""The frames carrying those sensors in the two built-in profiles: the FD profile's SENS_CAR,
+the classic one's SENS_BODY and SENS_FL .. SENS_RR (the SILs' faults name them; the nodes find
+a profile's frames from its signals)."""
 FULL_CAR_CHANNEL_SIGNALS: tuple[str, ...] = (
     "Current",
     "DamperState",

@@ -16,7 +16,6 @@ over the loop's frames while faults are active or delayed commands are in flight
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -24,9 +23,11 @@ from typing import Protocol
 from bench.contract import signals
 from bench.contract.dbc import BenchDatabase
 from bench.contract.errors import ConfigError
-from bench.contract.plausibility import PlausibilityCheck
 from bench.contract.signals import SensorSample
 from bench.sim.config import SENSOR_SIGNALS, Schedule
+from bench.sim.delay_line import DelayLine
+from bench.sim.sensor_deadline import SensorDeadline
+from bench.sim.substitute_screen import SubstituteScreen
 from controller.core import PARAM_NAMES as CONTROLLER_PARAM_NAMES
 from controller.full_car import FULL_CAR_STRATEGIES
 from ecu_sim.driver import RUNTIME_PARAM_NAMES as ECU_PARAM_NAMES
@@ -102,9 +103,14 @@ SIL_FAULT_TARGETS: dict[str, tuple[str, ...]] = {
 
 FULL_CAR_SIL_FAULT_TARGETS: dict[str, tuple[str, ...]] = {
     signals.DAMPER_CMD4: ("DROP", "DELAY", "CORRUPT_CRC", "FREEZE_COUNTER", "SUBSTITUTE"),
+    **dict.fromkeys(
+        signals.FULL_CAR_SENSOR_FRAMES, ("DROP", "CORRUPT_CRC", "FREEZE_COUNTER", "SUBSTITUTE")
+    ),
 }
-"""Fault kinds the full car's SIL applies: on its command frame (both profiles carry it); the
-full car's other frames take faults on the rig only (bench run --live)."""
+"""Fault kinds the full car's SIL applies: on its command frame (both profiles carry it) and on
+the sensor frames of the profile it runs (FD: SENS_CAR; classic: SENS_BODY, SENS_FL ..
+SENS_RR); the full car's status, state and truth frames take faults on the rig only (bench run
+--live)."""
 
 _SAMPLE_FIELD = {name: i for i, (_, name) in enumerate(SENSOR_SIGNALS)}
 SENSOR_MESSAGES = tuple(dict.fromkeys(frame for frame, _ in SENSOR_SIGNALS))
@@ -123,8 +129,8 @@ class SilFault:
     (the ECU counts an invalid command; the controller discards a sensor frame, so it sends no
     command for that sample). DELAY (DAMPER_CMD, DAMPER_CMD4): ``amount`` ms, rounded to whole
     sensor periods. SUBSTITUTE (sensor frames, and one duty of DAMPER_CMD4): ``signal`` reads
-    ``amount`` (its unit). DAMPER_CMD4 is the full car's (FULL_CAR_SIL_FAULT_TARGETS), the
-    others the quarter car's (SIL_FAULT_TARGETS).
+    ``amount`` (its unit). DAMPER_CMD4 and the full car's sensor frames are the full car's
+    (FULL_CAR_SIL_FAULT_TARGETS), the others the quarter car's (SIL_FAULT_TARGETS).
     """
 
     at_s: float
@@ -153,7 +159,12 @@ class SilFault:
             raise ConfigError(f"fault amount must be finite, got {self.amount!r}")
         if self.kind == "DELAY" and self.amount < 0:
             raise ConfigError(f"DELAY needs an amount >= 0 ms, got {self.amount!r}")
-        names = signals.FULL_CAR_DUTY_SIGNALS if self.full_car else _frame_signals(self.message)
+        if self.message == signals.DAMPER_CMD4:
+            names = signals.FULL_CAR_DUTY_SIGNALS
+        elif self.full_car:  # the frame's own signals are checked against the run's profile
+            names = signals.FULL_CAR_SENSOR_SIGNALS
+        else:
+            names = _frame_signals(self.message)
         if self.kind == "SUBSTITUTE" and self.signal not in names:
             raise ConfigError(
                 f"SUBSTITUTE on {self.message} needs signal "
@@ -221,38 +232,40 @@ class Timeline:
 class FaultedLink:
     """The loop's frames of one period under faults: the sample from the plant to the
     controller (lost, or a signal substituted) and the command from the controller to the ECU
-    (lost, failing E2E, or delayed by whole sensor periods, in order)."""
+    (lost, failing E2E, or delayed by whole sensor periods, in order). A sample lost for the
+    controller's deadline (bench.sim.sensor_deadline: 10 sensor periods, 20 ms) makes it send
+    the safe command (0 %, hard) every period until a whole sample comes, as the node does."""
 
     def __init__(self, sensor_period_s: float, db: BenchDatabase | None = None) -> None:
         self._period_s = sensor_period_s
-        self._delayed: deque[tuple[int, float]] = deque()  # (due period, duty)
-        # The controller node's plausibility check of sensor frames, on sample time as the
-        # node runs it, so that a substituted value the node would drop is dropped here too.
-        self._plausible = (
-            {m: PlausibilityCheck(db, m, sensor_period_s) for m in SENSOR_MESSAGES}
-            if db is not None
-            else {}
+        self._delayed: DelayLine[float] = DelayLine()
+        self._deadline = SensorDeadline(SENSOR_MESSAGES)
+        # The controller node's plausibility check, so that a substituted value the node would
+        # drop is dropped here too (none without a DBC).
+        self._screen = (
+            SubstituteScreen(db, list(SENSOR_MESSAGES), sensor_period_s) if db is not None else None
         )
 
     def _plausible_substitute(
         self, period: int, message: str, genuine: SensorSample, values: list[float]
     ) -> bool:
         """Whether the controller would take a frame of ``message`` carrying ``values``
-        (substituted) in this period: its plausibility check, seeded with the genuine sample
-        when it last judged no frame of the period before (genuine samples always pass)."""
-        check = self._plausible.get(message)
-        if check is None:
+        (substituted) in this period."""
+        if self._screen is None:
             return True
         names = _frame_signals(message)
-        t_s = period * self._period_s
-        if check.last_time_s < t_s - 1.5 * self._period_s:
-            check.check({n: genuine[_SAMPLE_FIELD[n]] for n in names}, t_s - self._period_s)
-        return check.check({n: values[_SAMPLE_FIELD[n]] for n in names}, t_s)
+        return self._screen.passes(
+            period,
+            message,
+            {n: genuine[_SAMPLE_FIELD[n]] for n in names},
+            {n: values[_SAMPLE_FIELD[n]] for n in names},
+        )
 
     @property
-    def busy(self) -> bool:
-        """True while delayed commands are in flight."""
-        return bool(self._delayed)
+    def active(self) -> bool:
+        """True while delayed commands are in flight or the controller is DEGRADED (the loop
+        hands such periods to :meth:`command` even without a fault)."""
+        return self._delayed.busy or self._deadline.degraded
 
     def command(
         self,
@@ -263,7 +276,7 @@ class FaultedLink:
     ) -> tuple[float | None, bool]:
         """(duty or None, E2E-valid) that reaches the ECU in this period; ``control`` turns a
         sample into the (quantized) duty the controller sends."""
-        sample_lost = False
+        lost: set[str] = set()
         cmd_lost = False
         cmd_valid = True
         delay_periods = 0
@@ -279,19 +292,16 @@ class FaultedLink:
                 values = list(sample)
                 values[_SAMPLE_FIELD[f.signal]] = f.amount
                 if not self._plausible_substitute(period, f.message, sample, values):
-                    sample_lost = True
+                    lost.add(f.message)
                 sample = SensorSample(*values)
             else:  # DROP, CORRUPT_CRC, FREEZE_COUNTER of a sensor frame: the controller waits
-                sample_lost = True
-        delayed = self._delayed
-        duty: float | None = None
-        if not sample_lost:
+                lost.add(f.message)
+        if self._deadline.sample_whole(period, lost):
             duty = control(sample)  # the controller steps whenever it has a sample
-            if cmd_lost:
-                return None, cmd_valid
-            if delay_periods or delayed:  # in order behind the commands still in flight
-                delayed.append((period + delay_periods, duty))
-                duty = None
-        while delayed and delayed[0][0] <= period:
-            duty = delayed.popleft()[1]
-        return duty, cmd_valid
+        elif self._deadline.degraded:
+            duty = 0.0  # the safe command
+        else:
+            return self._delayed.arrivals(period), cmd_valid
+        if cmd_lost:
+            return None, cmd_valid
+        return self._delayed.send(period, duty, delay_periods), cmd_valid

@@ -10,10 +10,11 @@ Timed events (:mod:`bench.sim.events`, the scenario runner's schedule) apply as 
 car's loop, at the start of a sensor period: a strategy change puts one law on all four
 corners, a controller parameter goes to every corner (FullCarController.set_param), an ECU
 parameter to every channel, a road parameter to every wheel's road from that period on
-(WheelRoads.with_param, as the plant node applies it). Faults on the command frame
-DAMPER_CMD4 apply as the ECU node receives them (:mod:`bench.sim.full_car_link`); faults on
-the full car's other frames run on the rig only (``bench up --vehicle full --fault``, or
-``bench run --live``).
+(WheelRoads.with_param, as the plant node applies it). Faults on the profile's sensor frames
+and on the command frame DAMPER_CMD4 apply as the controller node and the ECU node receive
+them, the controller's 20 ms deadline and safe commands included
+(:mod:`bench.sim.full_car_link`); faults on the full car's status, state and truth frames run
+on the rig only (``bench up --vehicle full --fault``, or ``bench run --live``).
 """
 
 from __future__ import annotations
@@ -36,14 +37,12 @@ from bench.sim.events import (
     Timeline,
 )
 from bench.sim.full_car_config import (
-    DUTY_SIGNALS,
     FullCarSilConfig,
-    bus_signal,
     check_strategy,
     full_car_controller_params,
     full_car_quantizers,
 )
-from bench.sim.full_car_link import FullCarCommandLink
+from bench.sim.full_car_link import FullCarLink, check_full_car_faults
 from bench.sim.full_car_metrics import FullCarMetrics, full_car_metrics
 from controller.full_car import FULL_CAR_STRATEGIES, FullCarController, FullCarIdeal
 from ecu_sim.four_channel import FourChannelEcu
@@ -132,9 +131,9 @@ def run_full_car_sil(
 
     ``weighting``: second-order sections at the plant's step rate for the weighted figures
     (ISO 2631 Wk: ``bench.analysis.iso2631.wk_sos(1 / config.plant_step_s)``). ``events``:
-    strategy and parameter changes and faults on DAMPER_CMD4 at given times (module
-    docstring); they also record the strategy and each channel's DamperState per step in the
-    result.
+    strategy and parameter changes and faults on the sensor frames and DAMPER_CMD4 at given
+    times (module docstring); they also record the strategy and each channel's DamperState
+    per step in the result.
     """
     check_strategy(strategy)
     for e in events:
@@ -146,6 +145,9 @@ def run_full_car_sil(
             )
     db = db or load_database(vehicle="full")
     schedule = config.schedule(db)
+    faults = [e for e in events if isinstance(e, SilFault)]
+    if faults:
+        check_full_car_faults(db, faults)
     timeline = Timeline(events, schedule)
     roads = roads or make_wheel_roads(config.road, config.vehicle.wheelbase_m)
     z_grid, v_grid = wheel_road_grid(roads, schedule, timeline.road_changes())
@@ -163,10 +165,7 @@ def run_full_car_sil(
     q_duty = [x.function() for x in q.duties] if config.quantize else None
     q_current = [x.function() for x in q.currents] if config.quantize else None
     trace = _Trace(timeline, ctrl, ecu) if events else None
-    link = None
-    if trace is not None:  # a fault on DAMPER_CMD4 may come: how a substituted duty arrives
-        raw = [db.raw_quantizer(*bus_signal(db, n)).function() for n in DUTY_SIGNALS]
-        link = FullCarCommandLink(schedule.sensor_period_s, raw if config.quantize else None)
+    link = FullCarLink(db, schedule.sensor_period_s, config.quantize) if trace else None
     states, currents = _loop(
         schedule, z_grid, v_grid, plant, sensors, ctrl, ecu, q_duty, q_current, config.ideal_state,
         trace, link,
@@ -258,11 +257,11 @@ def _loop(
     q_current: list[Callable[[float], float]] | None,
     ideal_mode: bool,
     trace: _Trace | None = None,
-    link: FullCarCommandLink | None = None,
+    link: FullCarLink | None = None,
 ) -> tuple[list[float], list[list[float]]]:
     """The lockstep, period by period: the plant states (flat, 14 per step) and the four
-    currents per period. Periods without a fault on DAMPER_CMD4 (nearly all) send the
-    controller's duties straight to the ECU."""
+    currents per period. Periods without a fault at work (nearly all) give the controller the
+    sample and the ECU its duties straight."""
     states: list[float] = []
     currents: list[list[float]] = []
     keep_state = states.extend
@@ -292,13 +291,20 @@ def _loop(
             ]
         )
         ideal = _ideal(plant, out) if ideal_mode else None
-        duties = ctrl_step(measured, ideal)
-        if q_duty is not None:
-            duties = [q(d) for q, d in zip(q_duty, duties, strict=True)]
-        if trace is not None and link is not None and (trace.faults or link.busy):
-            command, valid = link.command(k, duties, trace.faults)
+        if trace is not None and link is not None and (trace.faults or link.active):
+
+            def control(sample: list[float], ideal: FullCarIdeal | None = ideal) -> list[float]:
+                duties = ctrl_step(sample, ideal)
+                if q_duty is not None:
+                    duties = [q(d) for q, d in zip(q_duty, duties, strict=True)]
+                return duties
+
+            command, valid = link.period(k, measured, trace.faults, control)
             current = ecu_step(command, valid)
         else:
+            duties = ctrl_step(measured, ideal)
+            if q_duty is not None:
+                duties = [q(d) for q, d in zip(q_duty, duties, strict=True)]
             current = ecu_step(duties)
         if trace is not None:
             trace.after_tick()

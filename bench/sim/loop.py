@@ -280,7 +280,7 @@ def _loop(
         if k == next_change:
             faults = timeline.apply(k, ctrl, ecu)
             next_change = timeline.next_period(k)
-            faulty = bool(faults) or link.busy
+            faulty = bool(faults) or link.active
         out = outputs(current, z_start[n], v_start[n])
         sample = measure(out[0], out[1], out[2], out[3])  # quantized as on the bus
         ideal = None
@@ -298,7 +298,7 @@ def _loop(
 
             duty, valid = link.command(k, sample, faults, control)
             current = quantize_current(ecu_step(duty, valid))
-            faulty = bool(faults) or link.busy
+            faulty = bool(faults) or link.active
         else:
             current = quantize_current(ecu_step(quantize_duty(ctrl_step(sample, ideal))))
         if traced:

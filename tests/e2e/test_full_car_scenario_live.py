@@ -160,3 +160,51 @@ def test_a_rig_fault_of_a_full_car_scenario_fails_one_channel_safe(
     # SIL: RR fails safe from 4.02 s (the 20 ms command timeout) to 5.01 s (5 good commands):
     # 0.99 s of the 7 s; live the same (RR_SHARE_BOUND)
     assert abs(shares["RR"] - sil_shares["RR"]) <= RR_SHARE_BOUND, (shares, sil_shares)
+
+
+DROP_PATH = ROOT / "scenarios" / "full_car_sensor_drop.toml"
+HARD_SHARE_BOUND = 0.02
+"""The hard share per corner of the sensor-drop example, live against SIL (of its 7 s).
+Measured in two runs: at most 0.0042 and 0.0089 apart (every corner). Nearest wrong behaviour:
+a SIL that ignores the drop, 0.54 (0.06 off); one without the controller's safe commands lets
+every channel time out instead, which the example's fail-safe criterion (at most 0.002; such a
+SIL: 0.14) refuses, live and in SIL."""
+FAILSAFE_SHARE_BOUND = 0.002
+"""Live against SIL, fail-safe share per corner: one recovery (5 good commands, 10 ms) of the
+race between the controller's deadline and the ECU's timeout. Measured: 0 live and in SIL."""
+
+
+def test_a_lost_sensor_frame_degrades_the_controller_live_as_in_sil(
+    tmp_path: Path, bus_args: list[str]
+) -> None:
+    """The example's SENS_CAR drop (1 s) as a BENCH_FAULT on the rig: the controller node goes
+    DEGRADED and commands hard on all four corners, as the SIL's model of it
+    (bench.sim.full_car_link) does, in the same share of the run."""
+    out = tmp_path / "live"
+    result = run_live_scenario(DROP_PATH, out, bus_args)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "bench run: all 2 criteria passed" in result.stdout, result.stdout
+    report = json.loads((out / "report.json").read_text())
+    changes = [(c["kind"], c["name"]) for c in report["runs"][0]["changes"]]
+    assert changes == [("fault", "DROP SENS_CAR"), ("fault", "CLEAR SENS_CAR")], changes
+    live = {s["run"][-2:]: s["metrics"] for s in report["segments"]}
+    sil = run_bench(["run", str(DROP_PATH), "--no-plots", "--out", str(tmp_path / "sil")])
+    assert sil.returncode == 0, sil.stdout + sil.stderr
+    offline = {
+        s["run"][-2:]: s["metrics"]
+        for s in json.loads((tmp_path / "sil" / "report.json").read_text())["segments"]
+    }
+    for corner in CORNERS:
+        got, want = live[corner]["hard_share"], offline[corner]["hard_share"]
+        shares = (live[corner]["failsafe_share"], offline[corner]["failsafe_share"])
+        print(f"{corner} hard share live {got:.4f} SIL {want:.4f}; fail-safe live "
+              f"{shares[0]:.4f} SIL {shares[1]:.4f}")  # fmt: skip
+        assert abs(got - want) <= HARD_SHARE_BOUND, (corner, got, want)
+        assert abs(shares[0] - shares[1]) <= FAILSAFE_SHARE_BOUND, (corner, shares)
+    # The controller's own status pages: DEGRADED (2) within the drop, RUN (1) before and after.
+    recording = load_runs(out / "run.log", DB)[0][0]
+    states = [(t, int(v["NodeState"])) for t, v in recording.status["CTRL"]]
+    during = [state for t, state in states if 4.05 < t < 4.95]
+    around = [state for t, state in states if 3.0 < t < 3.95 or 5.1 < t < 8.5]
+    assert during and set(during) == {2}, states
+    assert around and set(around) == {1}, states

@@ -140,8 +140,8 @@ FAULT = '\n[[faults]]\nat_s = 5.0\nduration_s = 0.1\nmessage = "{message}"\nkind
 
 
 def test_a_full_car_fault_names_a_frame_of_the_full_car() -> None:
-    """On DAMPER_CMD4 it is a SIL event (the full car's SIL models it); on another frame of
-    the full car a rig fault."""
+    """On DAMPER_CMD4 and the sensor frame SENS_CAR it is a SIL event (the full car's SIL
+    models them); on another frame of the full car (the ECU's DAMPER_STATE4) a rig fault."""
     text = FULL.format(factor=0.6, corner="all")
     s = parse(text + FAULT.format(message="DAMPER_CMD4", kind="drop"))
     assert s.rig_faults == ()
@@ -154,8 +154,12 @@ def test_a_full_car_fault_names_a_frame_of_the_full_car() -> None:
     )
     assert [e.signal for e in parse(sub).events if isinstance(e, SilFault)] == ["PwmDutyRR"]
     sensors = parse(text + FAULT.format(message="SENS_CAR", kind="drop"))
-    assert sensors.events == sensors.schedule  # not a SIL event
-    assert [(f.message, f.kind) for f in sensors.rig_faults] == [("SENS_CAR", "DROP")]
+    assert sensors.rig_faults == ()
+    (fault,) = (e for e in sensors.events if isinstance(e, SilFault))
+    assert (fault.message, fault.kind) == ("SENS_CAR", "DROP")
+    state = parse(text + FAULT.format(message="DAMPER_STATE4", kind="drop"))
+    assert state.events == state.schedule  # not a SIL event
+    assert [(f.message, f.kind) for f in state.rig_faults] == [("DAMPER_STATE4", "DROP")]
 
 
 @pytest.mark.parametrize(
@@ -176,11 +180,11 @@ def test_full_car_faults_in_sil_are_one_line_exit_2(
 ) -> None:
     path = tmp_path / "s.toml"
     path.write_text(
-        FULL.format(factor=0.6, corner="all") + FAULT.format(message="SENS_CAR", kind="DROP")
+        FULL.format(factor=0.6, corner="all") + FAULT.format(message="DAMPER_STATE4", kind="DROP")
     )
     assert main(["run", str(path), "--no-plots", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "faults on SENS_CAR run on the rig only" in err[0], err
+    assert len(err) == 1 and "faults on DAMPER_STATE4 run on the rig only" in err[0], err
     assert "--live" in err[0], err
 
 
