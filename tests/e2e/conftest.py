@@ -5,9 +5,11 @@ host) and a port unique to each test, so tests never hear each other."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import random
+import signal
 import subprocess
 import sys
 import time
@@ -21,17 +23,28 @@ ROOT = Path(__file__).resolve().parents[2]
 def run_bench(
     args: list[str], timeout_s: float = 120.0, **kwargs: object
 ) -> subprocess.CompletedProcess[str]:
-    """`python -m bench ARGS` as a real process; returns its completed process (text)."""
+    """`python -m bench ARGS` as a real process; returns its completed process (text). It runs
+    in a session of its own: on a timeout the whole group (bench up's nodes too) is killed
+    before subprocess.TimeoutExpired is raised, so no node outlives the test."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
-    return subprocess.run(
+    with subprocess.Popen(
         [sys.executable, "-m", "bench", *args],
-        capture_output=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
-        timeout=timeout_s,
         cwd=str(ROOT),
         env=env,
-        **kwargs,  # type: ignore[arg-type]
-    )
+        start_new_session=True,
+        **kwargs,  # type: ignore[call-overload]
+    ) as proc:
+        try:
+            out, err = proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+            raise
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
 def start_bench(args: list[str], log: Path) -> subprocess.Popen[bytes]:
