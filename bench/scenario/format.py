@@ -81,6 +81,7 @@ from bench.sim.events import (
     FULL_CAR_SIL_FAULT_TARGETS,
     SIL_FAULT_TARGETS,
     SIL_PARAM_NAMES,
+    FrameFault,
     ParamChange,
     SilEvent,
     SilFault,
@@ -134,20 +135,13 @@ FAULT_ACTIONS = {
 
 
 @dataclass(frozen=True)
-class RigFault:
+class RigFault(FrameFault):
     """A fault of a full-car scenario on one frame of the full car's profile, from ``at_s`` for
     ``duration_s`` (s; None: to the end): applied on the rig only (bench run --live). Fields
     as SilFault's."""
 
-    at_s: float
-    message: str
-    kind: str
-    duration_s: float | None = None
-    amount: float = 0.0
-    signal: str = ""
 
-
-def fault_action(fault: SilFault | RigFault) -> str:
+def fault_action(fault: FrameFault) -> str:
     """The fault spec of a scenario fault, without its time part (e.g. drop:DAMPER_CMD)."""
     kind = FAULT_ACTIONS[fault.kind]
     if fault.kind == "SUBSTITUTE":
@@ -194,25 +188,22 @@ class Scenario:
 
     def sil_config(self) -> SilConfig:
         """The SilConfig of this scenario."""
-        return SilConfig(
-            road=self.road,
-            duration_s=self.duration_s,
-            settle_s=self.settle_s,
-            sensors=self.sensors,
-            seed=self.seed,
-            ideal_state=self.ideal_state,
-        )
+        return SilConfig(**self._config_fields())
 
     def full_car_config(self) -> FullCarSilConfig:
         """The FullCarSilConfig of this (full-car) scenario."""
-        return FullCarSilConfig(
-            road=self.road,
-            duration_s=self.duration_s,
-            settle_s=self.settle_s,
-            sensors=self.sensors,
-            seed=self.seed,
-            ideal_state=self.ideal_state,
-        )
+        return FullCarSilConfig(**self._config_fields())
+
+    def _config_fields(self) -> dict[str, Any]:
+        """The fields a scenario sets in either vehicle's SIL config."""
+        return {
+            "road": self.road,
+            "duration_s": self.duration_s,
+            "settle_s": self.settle_s,
+            "sensors": self.sensors,
+            "seed": self.seed,
+            "ideal_state": self.ideal_state,
+        }
 
 
 class _Lines:
@@ -381,7 +372,7 @@ def _full_car_fault(
     except ConfigError as exc:
         raise check.fail(str(exc), "faults", i, "message") from None
     if kind in FULL_CAR_SIL_FAULT_TARGETS.get(message, ()):
-        return SilFault(**{f.name: getattr(fault, f.name) for f in fields(RigFault)})
+        return SilFault(**{f.name: getattr(fault, f.name) for f in fields(FrameFault)})
     return fault
 
 

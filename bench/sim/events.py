@@ -122,7 +122,21 @@ def _frame_signals(message: str) -> tuple[str, ...]:
 
 
 @dataclass(frozen=True)
-class SilFault:
+class FrameFault:
+    """A fault on one frame from ``at_s`` for ``duration_s`` (s; None: to the end): the fields
+    of a scenario's faults, in SIL (SilFault) and on the rig only
+    (bench.scenario.format.RigFault); ``amount`` and ``signal`` as SilFault's."""
+
+    at_s: float
+    message: str
+    kind: str
+    duration_s: float | None = None
+    amount: float = 0.0
+    signal: str = ""
+
+
+@dataclass(frozen=True)
+class SilFault(FrameFault):
     """A fault on one frame of the loop from ``at_s`` for ``duration_s`` (s; None: to the end).
 
     DROP: the frame is lost. CORRUPT_CRC, FREEZE_COUNTER: it fails the receiver's E2E check
@@ -132,13 +146,6 @@ class SilFault:
     ``amount`` (its unit). DAMPER_CMD4 and the full car's sensor frames are the full car's
     (FULL_CAR_SIL_FAULT_TARGETS), the others the quarter car's (SIL_FAULT_TARGETS).
     """
-
-    at_s: float
-    message: str
-    kind: str
-    duration_s: float | None = None
-    amount: float = 0.0
-    signal: str = ""
 
     def __post_init__(self) -> None:
         _check_time(self.at_s)
