@@ -24,6 +24,7 @@ from bench.contract import signals
 from bench.contract.dbc import BenchDatabase
 from bench.contract.errors import ConfigError
 from bench.contract.signals import SensorSample
+from bench.sim.command_faults import command_faults
 from bench.sim.config import SENSOR_SIGNALS, Schedule
 from bench.sim.delay_line import DelayLine
 from bench.sim.sensor_deadline import SensorDeadline
@@ -284,18 +285,11 @@ class FaultedLink:
         """(duty or None, E2E-valid) that reaches the ECU in this period; ``control`` turns a
         sample into the (quantized) duty the controller sends."""
         lost: set[str] = set()
-        cmd_lost = False
-        cmd_valid = True
-        delay_periods = 0
+        cmd = command_faults(faults, signals.DAMPER_CMD, self._period_s)
         for f in faults:
             if f.message == signals.DAMPER_CMD:
-                if f.kind == "DROP":
-                    cmd_lost = True
-                elif f.kind == "DELAY":
-                    delay_periods = max(delay_periods, round(f.amount / 1e3 / self._period_s))
-                else:
-                    cmd_valid = False
-            elif f.kind == "SUBSTITUTE":
+                continue
+            if f.kind == "SUBSTITUTE":
                 values = list(sample)
                 values[_SAMPLE_FIELD[f.signal]] = f.amount
                 if not self._plausible_substitute(period, f.message, sample, values):
@@ -308,7 +302,7 @@ class FaultedLink:
         elif self._deadline.degraded:
             duty = 0.0  # the safe command
         else:
-            return self._delayed.arrivals(period), cmd_valid
-        if cmd_lost:
-            return None, cmd_valid
-        return self._delayed.send(period, duty, delay_periods), cmd_valid
+            return self._delayed.arrivals(period), cmd.valid
+        if cmd.lost:
+            return None, cmd.valid
+        return self._delayed.send(period, duty, cmd.delay_periods), cmd.valid

@@ -36,6 +36,7 @@ from bench.contract.dbc import BenchDatabase
 from bench.contract.errors import ConfigError
 from bench.contract.frame_group import FrameGroup
 from bench.contract.signals import DAMPER_CMD4, FULL_CAR_DUTY_SIGNALS, FULL_CAR_SENSOR_SIGNALS
+from bench.sim.command_faults import command_faults
 from bench.sim.delay_line import DelayLine
 from bench.sim.events import SilFault
 from bench.sim.sensor_deadline import SensorDeadline
@@ -127,9 +128,9 @@ class FullCarLink:
             i = FULL_CAR_SENSOR_SIGNALS.index(f.signal)
             values = list(sample)
             values[i] = self._written(f.signal, f.amount)
-            names = [FULL_CAR_SENSOR_SIGNALS[j] for j in self._frames[f.message]]
-            genuine = {n: measured[FULL_CAR_SENSOR_SIGNALS.index(n)] for n in names}
-            taken = {n: values[FULL_CAR_SENSOR_SIGNALS.index(n)] for n in names}
+            positions = self._frames[f.message]
+            genuine = {FULL_CAR_SENSOR_SIGNALS[j]: measured[j] for j in positions}
+            taken = {FULL_CAR_SENSOR_SIGNALS[j]: values[j] for j in positions}
             if not self._screen.passes(period, f.message, genuine, taken):
                 lost.add(f.message)
             sample = values
@@ -140,27 +141,15 @@ class FullCarLink:
     ) -> tuple[list[float] | None, bool]:
         """(the four duties or None, E2E-valid) that reach the ECU in this period, for the
         duties the controller sent in it (None: it sent nothing)."""
-        lost = False
-        valid = True
-        delay_periods = 0
-        for f in faults:
-            if f.message != DAMPER_CMD4:
-                continue
-            if f.kind == "DROP":
-                lost = True
-            elif f.kind == "DELAY":
-                delay_periods = max(delay_periods, round(f.amount / 1e3 / self._period_s))
-            elif f.kind == "SUBSTITUTE" and duties is not None:
-                i = FULL_CAR_DUTY_SIGNALS.index(f.signal)
-                duties = list(duties)
-                duties[i] = self._written(f.signal, f.amount)
-            elif f.kind in ("CORRUPT_CRC", "FREEZE_COUNTER"):
-                valid = False
+        cmd = command_faults(faults, DAMPER_CMD4, self._period_s)
         if duties is None:
-            return self._delayed.arrivals(period), valid
-        if lost:
+            return self._delayed.arrivals(period), cmd.valid
+        if cmd.lost:
             return None, True
-        return self._delayed.send(period, duties, delay_periods), valid
+        for f in cmd.substitutes:
+            duties = list(duties)
+            duties[FULL_CAR_DUTY_SIGNALS.index(f.signal)] = self._written(f.signal, f.amount)
+        return self._delayed.send(period, duties, cmd.delay_periods), cmd.valid
 
     def period(
         self,
