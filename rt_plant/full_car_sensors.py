@@ -32,6 +32,7 @@ from bench.contract.errors import ConfigError
 from bench.contract.quantize import ArrayQuantizer
 from rt_plant.sensors import (
     DEFAULT_SAMPLE_PERIOD_S,
+    BatchChannelBank,
     NoiseStream,
     SensorParams,
     lowpass_coefficient,
@@ -72,7 +73,9 @@ def channel_kinds() -> tuple[str, ...]:
     return ("body_accel",) * 3 + ("wheel_accel",) * 4 + ("spring_travel",) * 4 + ("wheel_load",) * 4
 
 
-def _constants(params: SensorParams, period_s: float) -> tuple[list[float], ...]:
+def _constants(
+    params: SensorParams, period_s: float
+) -> tuple[list[float], list[float], list[float], list[float]]:
     if not period_s > 0.0:
         raise ConfigError(f"sensor sample_period_s must be > 0, got {period_s!r}")
     chans = [getattr(params, kind) for kind in channel_kinds()]
@@ -156,9 +159,12 @@ class FullCarSensorBank:
         return out
 
 
-class BatchFullCarSensorBank:
-    """:class:`FullCarSensorBank` over B cars, lane b bit for bit a scalar bank of seed
-    ``seeds[b]``; ``quantize``: optional ArrayQuantizer of the 15 channels (rows)."""
+class BatchFullCarSensorBank(BatchChannelBank):
+    """:class:`FullCarSensorBank` over B cars (rt_plant.sensors.BatchChannelBank), lane b bit
+    for bit a scalar bank of seed ``seeds[b]``; ``quantize``: optional ArrayQuantizer of the 15
+    channels (rows); noise drawn ahead ``chunk_samples`` samples at a time."""
+
+    __slots__ = ("params",)
 
     def __init__(
         self,
@@ -169,60 +175,6 @@ class BatchFullCarSensorBank:
         *,
         chunk_samples: int = 512,
     ) -> None:
-        a, b, bias, std = _constants(params, sample_period_s)
-        if len(seeds) == 0:
-            raise ConfigError("BatchFullCarSensorBank needs at least one seed (one per lane)")
         self.params = params
-        self.seeds = tuple(seeds)
-        self.batch_size = len(self.seeds)
-        self._a = np.array(a).reshape(-1, 1)
-        self._b = np.array(b).reshape(-1, 1)
-        self._bias = np.array(bias).reshape(1, -1, 1)
-        self._std = np.array(std).reshape(1, -1, 1)
-        self._noisy = any(std)
-        self._quantize = quantize
-        unique = sorted(set(self.seeds))
-        position = {s: i for i, s in enumerate(unique)}
-        self._seed_index = np.array([position[s] for s in self.seeds], dtype=np.intp)
-        self._unique = unique
-        self._chunk = chunk_samples
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget the filter states and restart every noise stream from its seed."""
-        self._streams = [NoiseStream(s) for s in self._unique]
-        self._terms: FloatArray = self._bias
-        self._pos = 1
-        self._primed = False
-        self._y: FloatArray = np.zeros((N_SENSOR_CHANNELS, self.batch_size))
-
-    def _next_terms(self) -> FloatArray:
-        n = self._chunk
-        normals = np.empty((len(self._streams), n, N_SENSOR_CHANNELS))
-        for i, stream in enumerate(self._streams):
-            stream.draw(n, out=normals[i])
-        if len(self._streams) > 1:
-            normals = normals[self._seed_index]
-        lanes = normals.transpose(1, 2, 0)  # (chunk, 15, 1 or B)
-        return np.ascontiguousarray(noise_terms(self._bias, self._std, lanes))
-
-    def measure_block(self, x: npt.ArrayLike) -> FloatArray:
-        """One sample from the true values (15, B); the measured values as a new (15, B)."""
-        if self._primed:
-            self._y = lowpass_step(self._a, self._b, self._y, x)
-        else:
-            self._y = np.array(x, dtype=np.float64)
-            self._primed = True
-        if self._noisy:
-            if self._pos >= self._terms.shape[0]:
-                self._terms = self._next_terms()
-                self._pos = 0
-            term = self._terms[self._pos]
-            self._pos += 1
-        else:
-            term = self._terms[0]
-        out: FloatArray = self._y + term
-        np.maximum(out[LOAD_CHANNELS], 0.0, out=out[LOAD_CHANNELS])
-        if self._quantize is not None:
-            out = self._quantize(out, out=out)
-        return out
+        constants = _constants(params, sample_period_s)
+        super().__init__(constants, seeds, quantize, LOAD_CHANNELS, chunk_samples)

@@ -60,6 +60,7 @@ __all__ = [
     "DEFAULT_SAMPLE_PERIOD_S",
     "SENSOR_CHANNELS",
     "SENSOR_PROFILES",
+    "BatchChannelBank",
     "BatchSensorBank",
     "NoiseStream",
     "SensorBank",
@@ -331,14 +332,17 @@ class SensorBatch(NamedTuple):
     spring_travel_m: FloatArray
 
 
-class BatchSensorBank:
-    """:class:`SensorBank` over B quarter cars, lane b bit for bit a scalar bank of seed
-    ``seeds[b]`` (lanes of one seed share one stream, as two scalar banks of that seed would
-    draw the same noise).
+class BatchChannelBank:
+    """A bank of sensor channels (first-order low-pass, then bias and white noise, load cells
+    clipped at 0 N, then an optional quantizer) over B lanes, lane b bit for bit a scalar bank
+    of seed ``seeds[b]`` (lanes of one seed share one stream, as two scalar banks of that seed
+    would draw the same noise): the batch twin of :class:`SensorBank` and of
+    rt_plant.full_car_sensors.FullCarSensorBank.
 
-    quantize: optional ArrayQuantizer of the four channels (rows) applied to the outputs last,
-    e.g. the DBC quantization of the bus. Noise is drawn ahead in chunks of samples within
-    ``noise_memory_bytes``, but never more than ``max_samples`` (the run's length) at once.
+    ``constants``: (a, b, bias, std) per channel (:func:`lowpass_step`, :func:`noise_terms`);
+    ``load_rows``: the rows that are load cells; ``quantize``: optional ArrayQuantizer of the
+    channels (rows) applied last, e.g. the DBC quantization of the bus. Noise is drawn ahead in
+    chunks of ``chunk_samples`` samples.
     """
 
     __slots__ = (
@@ -347,6 +351,7 @@ class BatchSensorBank:
         "_bias",
         "_chunk",
         "_identity",
+        "_load_rows",
         "_noisy",
         "_pos",
         "_primed",
@@ -355,69 +360,63 @@ class BatchSensorBank:
         "_std",
         "_streams",
         "_terms",
+        "_unique",
         "_y",
         "batch_size",
-        "params",
-        "sample_period_s",
         "seeds",
     )
 
     def __init__(
         self,
-        params: SensorParams,
-        sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S,
-        seeds: Sequence[int] = (0,),
-        quantize: ArrayQuantizer | None = None,
-        *,
-        noise_memory_bytes: int = DEFAULT_NOISE_MEMORY_BYTES,
-        max_samples: int | None = None,
+        constants: tuple[list[float], list[float], list[float], list[float]],
+        seeds: Sequence[int],
+        quantize: ArrayQuantizer | None,
+        load_rows: slice,
+        chunk_samples: int,
     ) -> None:
-        a, b, bias, std = _channel_constants(params, sample_period_s)
         if len(seeds) == 0:
-            raise ConfigError("BatchSensorBank needs at least one seed (one per lane)")
-        self.params = params
-        self.sample_period_s = sample_period_s
+            raise ConfigError(f"{type(self).__name__} needs at least one seed (one per lane)")
+        a, b, bias, std = constants
         self.seeds = tuple(seeds)
         self.batch_size = len(self.seeds)
-        self._a = np.array(a).reshape(4, 1)
-        self._b = np.array(b).reshape(4, 1)
-        self._bias = np.array(bias).reshape(1, 4, 1)
-        self._std = np.array(std).reshape(1, 4, 1)
+        self._a = np.array(a).reshape(-1, 1)
+        self._b = np.array(b).reshape(-1, 1)
+        self._bias = np.array(bias).reshape(1, -1, 1)
+        self._std = np.array(std).reshape(1, -1, 1)
         self._noisy = any(std)
         self._quantize = quantize
-        unique = sorted(set(self.seeds))
-        position = {s: i for i, s in enumerate(unique)}
+        self._load_rows = load_rows
+        self._unique = sorted(set(self.seeds))
+        position = {s: i for i, s in enumerate(self._unique)}
         self._seed_index = np.array([position[s] for s in self.seeds], dtype=np.intp)
         # Streams in lane order already (seeds 0..B-1, say): no gather needed.
-        self._identity = unique == list(self.seeds)
-        cols = 1 if len(unique) == 1 else self.batch_size
-        per_sample = 8 * 4 * 2 * max(cols, len(unique))  # normals and terms
-        self._chunk = max(1, min(max_samples or _NOISE_BLOCK, noise_memory_bytes // per_sample))
+        self._identity = self._unique == list(self.seeds)
+        self._chunk = chunk_samples
         self._streams: list[NoiseStream] = []
         self.reset()
 
     def reset(self) -> None:
-        """Forget the filter state and restart every noise stream from its seed."""
-        self._streams = [NoiseStream(s) for s in sorted(set(self.seeds))]
-        self._terms: FloatArray = self._bias  # (samples, 4, 1 or B) once noise is drawn
+        """Forget the filter states and restart every noise stream from its seed."""
+        self._streams = [NoiseStream(s) for s in self._unique]
+        self._terms: FloatArray = self._bias  # (samples, channels, 1 or B) once noise is drawn
         self._pos = 1  # the first noisy sample draws the first chunk
         self._primed = False
-        self._y: FloatArray = np.zeros((4, self.batch_size))
+        self._y: FloatArray = np.zeros((len(self._a), self.batch_size))
 
     def _next_terms(self) -> FloatArray:
-        """noise_terms of the next chunk of samples, shape (chunk, 4, 1 or B)."""
+        """noise_terms of the next chunk of samples, shape (chunk, channels, 1 or B)."""
         n = self._chunk
-        normals = np.empty((len(self._streams), n, 4))
+        normals = np.empty((len(self._streams), n, len(self._a)))
         for i, stream in enumerate(self._streams):
             stream.draw(n, out=normals[i])
         if len(self._streams) > 1 and not self._identity:
             normals = normals[self._seed_index]
-        per_lane = normals.transpose(1, 2, 0)  # (chunk, 4, 1 or B)
+        per_lane = normals.transpose(1, 2, 0)  # (chunk, channels, 1 or B)
         return np.ascontiguousarray(noise_terms(self._bias, self._std, per_lane))
 
     def measure_block(self, x: npt.ArrayLike) -> FloatArray:
-        """One sample from the true values as (4, B) rows in SENSOR_CHANNELS order (SI units);
-        returns the measured (and quantized) values as a new (4, B) array."""
+        """One sample from the true values as (channels, B) rows (SI units); returns the
+        measured (and quantized) values as a new (channels, B) array."""
         if self._primed:
             self._y = lowpass_step(self._a, self._b, self._y, x)
         else:
@@ -432,10 +431,39 @@ class BatchSensorBank:
         else:
             term = self._terms[0]
         out: FloatArray = self._y + term
-        np.maximum(out[2], 0.0, out=out[2])  # a load cell cannot pull
+        loads = out[self._load_rows]
+        np.maximum(loads, 0.0, out=loads)  # a load cell cannot pull
         if self._quantize is not None:
             out = self._quantize(out, out=out)
         return out
+
+
+class BatchSensorBank(BatchChannelBank):
+    """:class:`SensorBank` over B quarter cars (:class:`BatchChannelBank`), channels in
+    SENSOR_CHANNELS order. Noise is drawn ahead in chunks of samples within
+    ``noise_memory_bytes``, but never more than ``max_samples`` (the run's length) at once.
+    """
+
+    __slots__ = ("params", "sample_period_s")
+
+    def __init__(
+        self,
+        params: SensorParams,
+        sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S,
+        seeds: Sequence[int] = (0,),
+        quantize: ArrayQuantizer | None = None,
+        *,
+        noise_memory_bytes: int = DEFAULT_NOISE_MEMORY_BYTES,
+        max_samples: int | None = None,
+    ) -> None:
+        constants = _channel_constants(params, sample_period_s)
+        self.params = params
+        self.sample_period_s = sample_period_s
+        unique = len(set(seeds))
+        cols = 1 if unique == 1 else len(seeds)
+        per_sample = 8 * 4 * 2 * max(cols, unique, 1)  # normals and terms
+        chunk = max(1, min(max_samples or _NOISE_BLOCK, noise_memory_bytes // per_sample))
+        super().__init__(constants, seeds, quantize, slice(2, 3), chunk)
 
     def measure(
         self,
