@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import numpy.typing as npt
@@ -274,6 +275,14 @@ def _loop(
     s0, s1, s2 = BODY_SENSOR_CORNERS
     current = [0.0, 0.0, 0.0, 0.0]
     n = 0
+
+    def control(sample: list[float], ideal: FullCarIdeal | None) -> list[float]:
+        """The controller's step on a sample and the duties it sends (quantized)."""
+        duties = ctrl_step(sample, ideal)
+        if q_duty is not None:
+            duties = [q(d) for q, d in zip(q_duty, duties, strict=True)]
+        return duties
+
     for k in range(schedule.n_periods):
         if trace is not None:
             trace.before(k)
@@ -292,20 +301,10 @@ def _loop(
         )
         ideal = _ideal(plant, out) if ideal_mode else None
         if trace is not None and link is not None and (trace.faults or link.active):
-
-            def control(sample: list[float], ideal: FullCarIdeal | None = ideal) -> list[float]:
-                duties = ctrl_step(sample, ideal)
-                if q_duty is not None:
-                    duties = [q(d) for q, d in zip(q_duty, duties, strict=True)]
-                return duties
-
-            command, valid = link.period(k, measured, trace.faults, control)
+            command, valid = link.period(k, measured, trace.faults, partial(control, ideal=ideal))
             current = ecu_step(command, valid)
         else:
-            duties = ctrl_step(measured, ideal)
-            if q_duty is not None:
-                duties = [q(d) for q, d in zip(q_duty, duties, strict=True)]
-            current = ecu_step(duties)
+            current = ecu_step(control(measured, ideal))
         if trace is not None:
             trace.after_tick()
         if q_current is not None:
