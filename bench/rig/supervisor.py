@@ -223,9 +223,33 @@ def stop_all(
         except subprocess.TimeoutExpired:
             n.failures += 1
             if note is not None:
-                note(f"{n.name} (pid {n.pid}) has not ended {KILL_WAIT_S:g} s after SIGKILL")
+                note(
+                    f"{n.name} (pid {n.pid}) has not ended {KILL_WAIT_S:g} s after SIGKILL"
+                    f"{kernel_state(n.pid)}"
+                )
             continue
         n.poll()
+
+
+def kernel_state(pid: int | None) -> str:
+    """Where the kernel holds a process that outlives its SIGKILL, for the note of stop_all:
+    ``" (kernel: D (disk sleep), in <wchan>)"`` from /proc/PID/status and /proc/PID/wchan
+    (a process in uninterruptible sleep ends only when its system call returns), or ""
+    when /proc cannot tell."""
+    if pid is None:
+        return ""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return ""
+    state = next((ln.split(":", 1)[1].strip() for ln in status.splitlines()
+                  if ln.startswith("State:")), "?")  # fmt: skip
+    try:
+        wchan = Path(f"/proc/{pid}/wchan").read_text().strip()
+    except OSError:
+        wchan = ""
+    where = f", in {wchan}" if wchan and wchan != "0" else ""
+    return f" (kernel: {state}{where})"
 
 
 def child_env() -> dict[str, str]:

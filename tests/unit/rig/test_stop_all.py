@@ -5,6 +5,8 @@ and a failed node, never an exception out of bench up's stop."""
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -63,7 +65,29 @@ def test_a_node_not_reaped_after_sigkill_is_a_line_and_a_failure(
     monkeypatch.setattr(supervisor, "KILL_WAIT_S", 0.1)
     notes: list[str] = []
     stop_all([node], stop_timeout_s=0.2, note=notes.append)  # no exception
+    # stop_all's own poll reaped it meanwhile (only wait is faked): /proc has nothing to add
     assert notes[-1] == f"PLANT (pid {node.pid}) has not ended 0.1 s after SIGKILL"
     assert node.failed
     monkeypatch.undo()
     assert real_wait(timeout=10) == -9
+
+
+def test_the_kernel_state_says_where_a_process_is_held() -> None:
+    """What the note adds for a node that outlives SIGKILL: its state and wait channel."""
+    child = subprocess.Popen(["sleep", "30"])
+    try:
+        deadline = time.monotonic() + 5.0
+        while "S (sleeping)" not in supervisor.kernel_state(child.pid):
+            assert time.monotonic() < deadline, supervisor.kernel_state(child.pid)
+            time.sleep(0.01)
+        assert supervisor.kernel_state(child.pid).startswith(" (kernel: S (sleeping), in ")
+        os.kill(child.pid, signal.SIGKILL)  # dead, not reaped yet: a zombie
+        while "Z (zombie)" not in supervisor.kernel_state(child.pid):
+            assert time.monotonic() < deadline, supervisor.kernel_state(child.pid)
+            time.sleep(0.01)
+        assert supervisor.kernel_state(child.pid) == " (kernel: Z (zombie))"
+    finally:
+        child.kill()
+        child.wait()
+    assert supervisor.kernel_state(child.pid) == ""  # reaped: /proc has nothing to tell
+    assert supervisor.kernel_state(None) == ""
