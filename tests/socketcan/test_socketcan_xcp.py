@@ -135,8 +135,17 @@ def test_pyxcp_on_vcan0_reads_writes_and_measures(xcp_run: Run) -> None:
     assert len(responses) >= len(requests) + len(rows)  # every request answered, plus DAQ
     # DAQ packets start with their ODT number (PID below 0xFC); the control steps in their span
     daq = [f for f in responses if f.data[0] < 0xFC]
-    assert daq[-1].timestamp - daq[0].timestamp >= 0.9 * DAQ_S, "the DAQ list stopped early"
+    # The list runs until the master stops it (START_STOP_SYNCH, mode 0: 0xDD 0x00): every
+    # control step whose DAMPER_CMD is on the bus before that request has its DAQ packet (sent
+    # right after the command), so no command lies between the last DAQ packet and the stop
+    # (one allowed for the order of two frames of one step). Judged against the stop request,
+    # not the span of the packets: the guest's first step after the start can come late.
+    stops = [f for f in requests if f.data[:2] == b"\xdd\x00"]
+    assert stops, "no START_STOP_SYNCH stop request on vcan0"
     cmd_id = DB.message("DAMPER_CMD").frame_id
+    unmeasured = [f for f in frames if f.arbitration_id == cmd_id
+                  and daq[-1].timestamp < f.timestamp < stops[-1].timestamp]  # fmt: skip
+    assert len(unmeasured) <= 1, f"the DAQ list stopped early: {len(unmeasured)} steps unmeasured"
     stepped = [f for f in frames if f.arbitration_id == cmd_id
                and daq[0].timestamp <= f.timestamp <= daq[-1].timestamp]  # fmt: skip
     assert len(daq) >= 0.9 * len(stepped), f"{len(daq)} DAQ packets for {len(stepped)} steps"
