@@ -80,19 +80,24 @@ def run_live_scenario(
     path: Path, out: Path, bus_args: list[str]
 ) -> subprocess.CompletedProcess[str]:
     """`bench run PATH --live --out OUT`, once more when the first run had ECU fail-safe in a
-    segment: a host stall beyond the ECU's 20 ms command timeout makes a run that is no
-    comparison of the physics (a clean-clone CI run once had 1.3 % of the quarter car's
-    MiniMax segment in fail-safe, and MiniMax came 5.2 % off). The second run is final."""
+    segment, whether its criteria passed (exit 0) or not (exit 1): a host stall beyond the
+    ECU's 20 ms command timeout makes a run that is no comparison of the physics (a clean-clone
+    CI run once had 1.3 % of the quarter car's MiniMax segment in fail-safe, and MiniMax came
+    5.2 % off; another had all four channels of the full car in fail-safe for 0.3-0.7 % of 7 s
+    and failed its criteria). The second run is final: a fault that puts the ECU in fail-safe
+    every time still fails."""
     for attempt in (1, 2):
         result = run_bench(["run", str(path), "--live", "--out", str(out), *bus_args],
                            timeout_s=180)  # fmt: skip
-        if result.returncode != 0 or attempt == 2:
+        report = out / "report.json"
+        if result.returncode not in (0, 1) or attempt == 2 or not report.exists():
             break
-        segments = json.loads((out / "report.json").read_text())["segments"]
+        segments = json.loads(report.read_text())["segments"]
         worst = max(s["metrics"]["failsafe_share"] for s in segments)
         if worst == 0.0:
             break
-        print(f"live run 1 had ECU fail-safe in {worst:.1%} of a segment: running again")
+        print(f"live run 1 (exit {result.returncode}) had ECU fail-safe in {worst:.1%} of a "
+              "segment: running again")  # fmt: skip
     return result
 
 
