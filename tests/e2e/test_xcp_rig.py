@@ -389,11 +389,15 @@ def test_readme_scripts_work_as_written(rig: Rig) -> None:
     assert done.returncode == 0, done.stderr[-3000:]
     assert "slave suspension_ctrl CTRL:" in done.stdout
     assert "dead band 0.0 m/s" in done.stdout and "dead band now 0.050000" in done.stdout
+    # What the user sees is the script's lines: none of pyxcp's INFO or WARNING log lines (on
+    # udp_multicast it warns of the bitrate it cannot set) with the README's log level.
+    assert not re.search(r"\b(INFO|WARNING)\b", done.stdout + done.stderr), done.stdout
     done = subprocess.run(
         [sys.executable, "measure.py", "-c", "pyxcp_conf.py"],
         capture_output=True, text=True, timeout=120, cwd=rig.folder, env=env,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr[-3000:]
+    assert not re.search(r"\b(INFO|WARNING)\b", done.stdout + done.stderr), done.stdout
     m = re.search(r"^(\d+) samples; last:", done.stdout, re.M)
     assert m and int(m.group(1)) > 700, done.stdout
 
