@@ -273,6 +273,7 @@ def pyxcp_config(path: Path, port: int) -> Path:
         "c.Transport.Can.can_id_slave = 0x7E1\n"
         "c.Transport.Can.max_dlc_required = False\n"
         "c.General.disable_error_handling = True\n"
+        "c.PyXCP.log_level = 40\n"
     )
     return path
 
