@@ -110,14 +110,21 @@ def test_corrupt_is_acknowledged_applied_and_cleared(run: tuple[Recording, dict]
     assert after and all(int(f.values["FaultActiveFrames"]) == 0 for f in after)
     assert all(not int(f.values["Flags"]) & 4 for f in after)
 
-    # The receiver saw it: the ECU's CRC error count for DAMPER_CMD rose.
-    def ecu_crc_errors(t0: float, t1: float) -> int:
+    # The receiver saw it: the ECU's CRC error count for DAMPER_CMD (status page 5, every
+    # 0.6 s) moves while the fault is on and stands still before it and after the clear. The
+    # count wraps at 256 (DBC), so it is not compared before against after: a CI run counted a
+    # multiple of 256 (about 500 bad frames) and read 0 both times. Between two pages of the
+    # fault it rises by about 150 (250 bad frames a second), never a multiple of 256.
+    def ecu_crc_errors(t0: float, t1: float) -> list[int]:
         pages = [f for f in rec.status("ECU", 5, t0, t1)
                  if int(f.values["E2EFrameId"]) == ID["DAMPER_CMD"]]  # fmt: skip
         assert pages, (t0, t1)
-        return int(pages[-1].values["E2ECrcErrors"])
+        return [int(f.values["E2ECrcErrors"]) for f in pages]
 
-    assert ecu_crc_errors(c0 - 2.0, c0) != ecu_crc_errors(k1, k1 + 1.4)
+    before, after = ecu_crc_errors(c0 - 2.0, c0), ecu_crc_errors(k1 + 0.3, k1 + 1.4)
+    assert len(set(before)) == 1 and len(set(after)) == 1, (before, after)
+    during = ecu_crc_errors(c1, k0)
+    assert len(set(during)) >= 2, during  # counting while the fault is on
 
 
 def test_a_fault_with_a_duration_lapses_by_itself(run: tuple[Recording, dict]) -> None:
