@@ -76,11 +76,12 @@ def test_the_kernel_state_says_where_a_process_is_held() -> None:
     """What the note adds for a node that outlives SIGKILL: its state and wait channel."""
     child = subprocess.Popen(["sleep", "30"])
     try:
+        # Until the child sits in its nanosleep: a read while it is still starting (exec, page
+        # faults) can give "S (sleeping)" with no wait channel (once in CI).
         deadline = time.monotonic() + 5.0
-        while "S (sleeping)" not in supervisor.kernel_state(child.pid):
+        while not supervisor.kernel_state(child.pid).startswith(" (kernel: S (sleeping), in "):
             assert time.monotonic() < deadline, supervisor.kernel_state(child.pid)
             time.sleep(0.01)
-        assert supervisor.kernel_state(child.pid).startswith(" (kernel: S (sleeping), in ")
         os.kill(child.pid, signal.SIGKILL)  # dead, not reaped yet: a zombie
         while "Z (zombie)" not in supervisor.kernel_state(child.pid):
             assert time.monotonic() < deadline, supervisor.kernel_state(child.pid)
