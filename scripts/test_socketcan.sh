@@ -4,7 +4,7 @@
 # Runs `python -m pytest -m socketcan tests/socketcan` on a real SocketCAN bus: natively where
 # vcan0 works (set up by scripts/setup_vcan.sh when the kernel has CAN and this is root),
 # otherwise inside one throwaway VM of scripts/vcan_vm.sh. It fails (never skips) when it
-# cannot run: pytest's exit status, or scripts/vcan_vm.sh's (64-70, see its header).
+# cannot run: pytest's exit status, or scripts/vcan_vm.sh's (64-71, see its header).
 # Environment: BENCH_SOCKETCAN_VM=1 forces the VM; BENCH_SOCKETCAN_TIMEOUT (s, default 900)
 # limits the VM run.
 set -euo pipefail
@@ -18,6 +18,9 @@ report() {
     'BEGIN { printf "test_socketcan: tier total %.1f s (%s), exit %d\n", b - a, mode, rc }' >&2
 }
 trap report EXIT
+# A SIGTERM or Ctrl-C waits for the VM script to stop its VM, and the report gives its status.
+trap 'exit 143' TERM
+trap 'exit 130' INT
 
 vcan0_works() {
   python - <<'PY' >/dev/null 2>&1

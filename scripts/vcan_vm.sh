@@ -39,10 +39,11 @@
 #   68  cannot build the initramfs (a kernel module is missing, cpio failed)
 #   69  the guest did not report a status (boot failed, guest crashed)
 #   70  the time limit was reached: the VM was killed
+#   71  interrupted (SIGINT or SIGTERM): the VM was stopped
 set -euo pipefail
 
 readonly EXIT_USAGE=64 EXIT_NOT_ROOT=65 EXIT_INSTALL=66 EXIT_NO_KERNEL=67 EXIT_INITRD=68
-readonly EXIT_NO_STATUS=69 EXIT_TIMEOUT=70
+readonly EXIT_NO_STATUS=69 EXIT_TIMEOUT=70 EXIT_INTERRUPTED=71
 
 prog="vcan_vm"
 quiet=0
@@ -391,14 +392,28 @@ timeout -k 5 "$timeout_s" qemu-system-x86_64 \
   -kernel "$kdir/vmlinuz" -initrd "$initrd" \
   -append "console=ttyS2 loglevel=4 panic=-1 vcanvm_run=$rundir vcanvm_tmp=$guest_tmp vcanvm_cache=$p9_cache" \
   -virtfs "local,path=/,mount_tag=hostroot,security_model=passthrough,id=hr,multidevs=remap" \
-  </dev/null
-qemu_rc=$?
+  </dev/null &
+vm=$!
+# timeout runs qemu in a process group of its own, which a Ctrl-C or a SIGTERM to this script's
+# group does not reach: pass them on (timeout then ends qemu), and wait for the VM to be gone.
+interrupted=""
+trap 'interrupted=1; kill -TERM "$vm" 2>/dev/null' INT TERM
+qemu_rc=0
+wait "$vm" || qemu_rc=$?
+while kill -0 "$vm" 2>/dev/null; do
+  qemu_rc=0
+  wait "$vm" || qemu_rc=$?
+done
+trap - INT TERM
 wait "$cat_out" "$cat_err"
 kill "$watcher" 2>/dev/null
 wait "$watcher" 2>/dev/null
 set -e
 t_done="$(now_s)"
 
+if [ -n "$interrupted" ]; then
+  fail "$EXIT_INTERRUPTED" "interrupted (SIGINT or SIGTERM): the VM was stopped"
+fi
 if [ "$qemu_rc" = 124 ] || [ "$qemu_rc" = 137 ]; then
   fail "$EXIT_TIMEOUT" "time limit of ${timeout_s} s reached: the VM was killed (--timeout S)"
 fi
