@@ -41,8 +41,20 @@ COMMANDS = (
 """Subcommand modules in bench/cli, each with register(subparsers) and run(args) -> int."""
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full parser with every registered subcommand."""
+def chosen_command(argv: Sequence[str]) -> str | None:
+    """The subcommand that argv names: its first argument other than --debug (the only
+    top-level option besides -h), when that is one of COMMANDS; else None."""
+    for arg in argv:
+        if arg != "--debug":
+            return arg if arg in COMMANDS else None
+    return None
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser with every registered subcommand, or with ``only`` that one: a run of one
+    subcommand then loads neither the other subcommands' modules nor what their register()
+    imports (about 0.6 s of start-up for `bench status`). Help, usage errors and an unknown
+    subcommand get the full parser, so they list every subcommand."""
     parser = OneLineArgumentParser(
         prog="bench",
         description="Hardware-in-the-loop bench for semi-active suspension control over CAN.",
@@ -52,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
         dest="command", metavar="COMMAND", parser_class=OneLineArgumentParser
     )
     sub.required = True
-    for name in COMMANDS:
+    for name in (only,) if only is not None else COMMANDS:
         module = importlib.import_module(f"bench.cli.{name}")
         module.register(sub)
     return parser
@@ -61,8 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `bench` console script."""
     deferred_mf4.install()  # before the subcommands import python-can (see its docstring)
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    arguments = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser(chosen_command(arguments)).parse_args(arguments)
     logging.basicConfig(
         level=logging.DEBUG if args.debug else logging.INFO,
         format="%(name)s: %(message)s",
