@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from bench.contract.errors import ConfigError
+from bench.contract.errors import ConfigError, check_batch_size
 from ecu_sim.driver import EcuParams, lag_step, silent_tick
 
 __all__ = ["BatchEcu"]
@@ -46,8 +46,7 @@ class BatchEcu:
 
     def __init__(self, params: EcuParams | None = None, batch_size: int = 1) -> None:
         """Build ``batch_size`` lanes in the start state (FAILSAFE, 0 A)."""
-        if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-            raise ConfigError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+        check_batch_size(batch_size)
         self._params = params if params is not None else EcuParams()
         self.batch_size = batch_size
         self._alpha = self._params.alpha

@@ -28,7 +28,7 @@ import functools
 import numpy as np
 import numpy.typing as npt
 
-from bench.contract.errors import ConfigError
+from bench.contract.errors import check_batch_size
 from rt_plant.model import (
     OutputConstants,
     QuarterCar,
@@ -105,8 +105,7 @@ class BatchQuarterCar:
         step_s: float = 0.001,
         current_resolution_a: float = 0.001,
     ) -> None:
-        if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-            raise ConfigError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+        check_batch_size(batch_size)
         check_step(step_s)
         self.params = params or QuarterCarParams()
         self.step_s = step_s

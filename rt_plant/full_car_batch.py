@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from bench.contract.errors import ConfigError
+from bench.contract.errors import check_batch_size
 from rt_plant.full_car import (
     N_DOF,
     N_STATES,
@@ -93,8 +93,7 @@ class BatchFullCar:
         step_s: float = 0.001,
         current_resolution_a: float = 0.001,
     ) -> None:
-        if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-            raise ConfigError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+        check_batch_size(batch_size)
         check_step(step_s)
         self.params = params or FullCarParams()
         self.step_s = step_s

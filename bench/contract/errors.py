@@ -19,3 +19,11 @@ class BusError(BenchError, OSError):
 
 class NodeError(BenchError, RuntimeError):
     """A node process did not come up, died, or stopped answering."""
+
+
+def check_batch_size(batch_size: object) -> int:
+    """``batch_size`` when it is an integer >= 1 (a bool is not); ConfigError otherwise. The
+    lane count of every batch model (plant, ECU) goes through this one check."""
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise ConfigError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+    return batch_size
