@@ -63,6 +63,7 @@ __all__ = [
     "StepMatrices",
     "ZohParts",
     "mode_index",
+    "taylor_alpha",
     "taylor_degree",
     "zoh_parts",
 ]
@@ -153,20 +154,7 @@ class ZohParts:
 @functools.lru_cache(maxsize=8)
 def taylor_degree(params: FullCarParams, step_s: float) -> int:
     """The Taylor degree that is exact to rounding for this car and step (module docstring)."""
-    from scipy.linalg import matrix_balance  # here, not at import: scipy is slow to import
-
-    soft = min(c.damping_soft_ns_per_m for c in params.corners)
-    hard = max(c.damping_hard_ns_per_m for c in params.corners)
-    a, _ = continuous_matrices(params, (hard,) * 4)
-    _, (scale, _) = matrix_balance(a * step_s, permute=False, separate=True)
-    alpha = 0.0
-    for ks in itertools.product((soft, 0.5 * (soft + hard), hard), repeat=4):
-        for mode in MODES:
-            a, _ = continuous_matrices(params, ks, mode)
-            x = a * step_s / scale[:, None] * scale[None, :]
-            x4 = np.linalg.matrix_power(x, 4)
-            norms = (np.linalg.norm(x4, 1) ** 0.25, np.linalg.norm(x4 @ x, 1) ** 0.2)
-            alpha = max(alpha, float(max(norms)))
+    alpha = taylor_alpha(params, step_s)
     for degree in range(MIN_DEGREE, 40):
         remainder = sum(alpha**j / math.factorial(j) for j in range(degree + 1, degree + 40))
         if remainder <= _UNIT_ROUNDOFF:
@@ -174,6 +162,33 @@ def taylor_degree(params: FullCarParams, step_s: float) -> int:
     raise ConfigError(  # pragma: no cover - a step of seconds
         f"plant step {step_s} s is too long for exact stepping of this car (alpha {alpha:.2f})"
     )
+
+
+def taylor_alpha(params: FullCarParams, step_s: float) -> float:
+    """alpha_4 = max(||X^4||^(1/4), ||X^5||^(1/5)) (1-norm) of the balanced X = A h, the
+    largest over every tuple of {soft, mid, hard} dampers in every tire mode."""
+    from scipy.linalg import matrix_balance  # here, not at import: scipy is slow to import
+
+    soft = min(c.damping_soft_ns_per_m for c in params.corners)
+    hard = max(c.damping_hard_ns_per_m for c in params.corners)
+    a, _ = continuous_matrices(params, (hard,) * 4)
+    _, (scale, _) = matrix_balance(a * step_s, permute=False, separate=True)
+    # Every tuple of {soft, mid, hard} dampers in every tire mode at once: A is linear in the
+    # dampers, A(k, mode) = A(0, mode) + sum_i k_i (A(e_i) - A(0)), so the 81 x 16 matrices are
+    # one broadcast sum, and their powers are stacked products.
+    zero = (0.0, 0.0, 0.0, 0.0)
+    base = np.array([continuous_matrices(params, zero, mode)[0] for mode in MODES])
+    units = (np.eye(4)[i] for i in range(4))
+    per_ns = np.array([continuous_matrices(params, tuple(u))[0] - base[0] for u in units])
+    levels = np.array(list(itertools.product((soft, 0.5 * (soft + hard), hard), repeat=4)))
+    a_all = base[None] + np.einsum("ti,irc->trc", levels, per_ns)[:, None]
+    x = (a_all * step_s / scale[:, None] * scale[None, :]).reshape(-1, N_STATES, N_STATES)
+    x2 = x @ x
+    x4 = x2 @ x2
+    # The 1-norm: the largest column sum of absolute values.
+    norm4 = np.abs(x4).sum(axis=-2).max(axis=-1)
+    norm5 = np.abs(x4 @ x).sum(axis=-2).max(axis=-1)
+    return float(max(norm4.max() ** 0.25, norm5.max() ** 0.2))
 
 
 class StepMatrices:

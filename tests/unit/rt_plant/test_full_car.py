@@ -16,7 +16,14 @@ from bench.contract.errors import ConfigError
 from rt_plant.full_car import FullCarConstants, FullCarParams, continuous_matrices, full_car_outputs
 from rt_plant.full_car_batch import BatchFullCar
 from rt_plant.full_car_batch_outputs import BatchOutputKernel
-from rt_plant.full_car_zoh import MODES, FullCar, StepMatrices, zoh_parts
+from rt_plant.full_car_zoh import (
+    MODES,
+    FullCar,
+    StepMatrices,
+    taylor_alpha,
+    taylor_degree,
+    zoh_parts,
+)
 from rt_plant.model import QuarterCar, QuarterCarParams
 
 H = 0.001
@@ -236,6 +243,48 @@ def fitted_amplitude(t: np.ndarray, y: np.ndarray, freq_hz: float) -> float:
     basis = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t)])
     coef, *_ = np.linalg.lstsq(basis, y, rcond=None)
     return float(math.hypot(coef[0], coef[1]))
+
+
+def _alpha_one_matrix_at_a_time(p: FullCarParams, step_s: float) -> float:
+    """The bound's alpha_4 as the module docstring defines it, one (damper tuple, tire mode)
+    at a time, with continuous_matrices and numpy's matrix_power and norm."""
+    import itertools
+
+    from scipy.linalg import matrix_balance
+
+    soft = min(c.damping_soft_ns_per_m for c in p.corners)
+    hard = max(c.damping_hard_ns_per_m for c in p.corners)
+    a, _ = continuous_matrices(p, (hard,) * 4)
+    _, (scale, _) = matrix_balance(a * step_s, permute=False, separate=True)
+    alpha = 0.0
+    for ks in itertools.product((soft, 0.5 * (soft + hard), hard), repeat=4):
+        for mode in MODES:
+            a, _ = continuous_matrices(p, ks, mode)
+            x = a * step_s / scale[:, None] * scale[None, :]
+            x4 = np.linalg.matrix_power(x, 4)
+            norms = (np.linalg.norm(x4, 1) ** 0.25, np.linalg.norm(x4 @ x, 1) ** 0.2)
+            alpha = max(alpha, float(max(norms)))
+    return alpha
+
+
+@pytest.mark.parametrize(
+    ("params", "step_s", "degree"),
+    [
+        (FullCarParams(), 0.001, 12),
+        (FullCarParams(anti_roll_front_n_per_m=20000.0, anti_roll_rear_n_per_m=8000.0), 0.001, 12),
+        (FullCarParams(cg_behind_front_axle_m=1.0, cg_left_of_centre_m=0.1), 0.0005, 12),
+        (FullCarParams(), 0.002, 14),
+        (FullCarParams(), 0.005, 19),
+    ],
+)
+def test_the_stacked_alpha_is_the_one_matrix_at_a_time_alpha(
+    params: FullCarParams, step_s: float, degree: int
+) -> None:
+    """taylor_alpha forms all 81 x 16 matrices at once (A linear in the dampers) and takes
+    their powers as stacked products: the same alpha to rounding, so the same degree."""
+    stacked = taylor_alpha(params, step_s)
+    assert stacked == pytest.approx(_alpha_one_matrix_at_a_time(params, step_s), rel=1e-12)
+    assert taylor_degree(params, step_s) == degree
 
 
 def test_step_matrices_are_exact_to_rounding_against_expm() -> None:
