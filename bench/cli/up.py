@@ -165,29 +165,51 @@ def _nodes_left_out(values: list[str]) -> frozenset[str]:
 
 
 def _warn_about_the_setup(args: argparse.Namespace) -> None:
-    """One line per legal but implausible part of the set-up (bench.sim.setup_check), from a
-    short SIL preview of the same road, sensors and strategy; a bad road or strategy is left
-    to the rig's own checks (one line, exit 2). With --fmu there is no preview: it would judge
-    the built-in plant, not the user's."""
+    """One line per legal but implausible part of the set-up (bench.sim.setup_check, and
+    bench.sim.full_car_check for the full car), from a short SIL preview of the same road,
+    sensors and strategy; a bad road or strategy is left to the rig's own checks (one line,
+    exit 2). With --fmu there is no preview: it would judge the built-in plant, not the
+    user's."""
     import sys
 
-    from bench.contract.dbc import load_database
     from bench.contract.errors import ConfigError
-    from bench.rig.session import DEFAULT_ROAD
-    from bench.sim.config import SilConfig
-    from bench.sim.setup_check import PREVIEW_S, preview_warnings
 
-    if args.fmu is not None or args.vehicle == "full":
-        return  # the full car's set-up warnings live in bench sil --vehicle full (not yet here)
+    if args.fmu is not None:
+        return
     try:
-        duration_s = min(args.duration or PREVIEW_S, PREVIEW_S)
-        config = SilConfig(road=args.road or DEFAULT_ROAD, duration_s=duration_s, settle_s=0.0,
-                           sensors=args.sensors, seed=args.seed)  # fmt: skip
-        warnings = preview_warnings(config, args.strategy, load_database(args.dbc))
+        warnings = _full_car_preview(args) if args.vehicle == "full" else _preview(args)
     except ConfigError:
         return
     for warning in warnings:
         print(f"bench up: warning: {warning}", file=sys.stderr)
+
+
+def _preview(args: argparse.Namespace) -> list[str]:
+    """The quarter car's set-up warnings."""
+    from bench.contract.dbc import load_database
+    from bench.rig.session import DEFAULT_ROAD
+    from bench.sim.config import SilConfig
+    from bench.sim.setup_check import PREVIEW_S, preview_warnings
+
+    duration_s = min(args.duration or PREVIEW_S, PREVIEW_S)
+    config = SilConfig(road=args.road or DEFAULT_ROAD, duration_s=duration_s, settle_s=0.0,
+                       sensors=args.sensors, seed=args.seed)  # fmt: skip
+    return preview_warnings(config, args.strategy, load_database(args.dbc))
+
+
+def _full_car_preview(args: argparse.Namespace) -> list[str]:
+    """The full car's set-up warnings, for its profile (--dbc, else the CAN FD one)."""
+    from bench.contract.dbc import load_database
+    from bench.sim.full_car_check import FULL_CAR_PREVIEW_S, full_car_preview_warnings
+    from bench.sim.full_car_config import FullCarSilConfig
+    from rt_plant.full_car_node import DEFAULT_WHEEL_ROAD
+
+    names = tuple(n.strip() for n in args.strategy.split("/"))
+    duration_s = min(args.duration or FULL_CAR_PREVIEW_S, FULL_CAR_PREVIEW_S)
+    config = FullCarSilConfig(road=args.road or DEFAULT_WHEEL_ROAD, duration_s=duration_s,
+                              settle_s=0.0, sensors=args.sensors, seed=args.seed)  # fmt: skip
+    strategy = names[0] if len(names) == 1 else names
+    return full_car_preview_warnings(config, strategy, load_database(args.dbc, vehicle="full"))
 
 
 def run(args: argparse.Namespace) -> int:

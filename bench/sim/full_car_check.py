@@ -1,8 +1,8 @@
 """The full car's legal but implausible set-ups (bench.sim.setup_check's rules, README
-"Values"), for `bench sil --vehicle full`: a wheel road above half the plant rate, a corner that
-lifts off for more than LIFTOFF_WARN_SHARE of the time, outputs beyond the plausibility limits
-of their bus signals. Apart from setup_check so that the quarter car's commands do not import
-the full car."""
+"Values"), for `bench sil --vehicle full` and, from a short SIL preview, `bench up --vehicle
+full`: a wheel road above half the plant rate, a corner that lifts off for more than
+LIFTOFF_WARN_SHARE of the time, outputs beyond the plausibility limits of their bus signals.
+Apart from setup_check so that the quarter car's commands do not import the full car."""
 
 from __future__ import annotations
 
@@ -10,11 +10,16 @@ from collections.abc import Sequence
 
 from bench.contract.dbc import BenchDatabase
 from bench.contract.plausibility import signal_limits
-from bench.sim.full_car_config import FULL_CAR_BUS_SIGNALS, bus_signal
-from bench.sim.full_car_loop import FullCarSilResult
+from bench.sim.full_car_config import FULL_CAR_BUS_SIGNALS, FullCarSilConfig, bus_signal
+from bench.sim.full_car_loop import FullCarSilResult, run_full_car_sil
 from bench.sim.setup_check import LIFTOFF_WARN_SHARE, road_warnings
 from rt_plant.full_car import CORNERS
-from rt_plant.road_wheels import WheelRoads
+from rt_plant.road_wheels import WheelRoads, make_wheel_roads
+
+FULL_CAR_PREVIEW_S = 4.0
+"""Longest SIL preview of the full car before a live run (s). The full car's SIL runs at about
+12 times real time (README, "Performance"), so the preview adds about 0.4 s to the start of
+`bench up --vehicle full` (README, "Values"); the quarter car's (setup_check.PREVIEW_S) is 10 s."""
 
 
 def wheel_road_warnings(roads: WheelRoads, plant_step_s: float) -> list[str]:
@@ -63,3 +68,13 @@ def full_car_result_warnings(results: Sequence[FullCarSilResult], db: BenchDatab
     if beyond:
         out.append(f"{', '.join(beyond)} beyond plausible: the rig's controller drops such frames")
     return out
+
+
+def full_car_preview_warnings(
+    config: FullCarSilConfig, strategy: str | tuple[str, ...], db: BenchDatabase
+) -> list[str]:
+    """The warnings of a set-up before a live run: its wheel roads' and those of a SIL run of
+    ``config`` (a short preview: FULL_CAR_PREVIEW_S at most, settle_s 0)."""
+    roads = make_wheel_roads(config.road, config.vehicle.wheelbase_m)
+    result = run_full_car_sil(config, strategy, db, roads)
+    return wheel_road_warnings(roads, config.plant_step_s) + full_car_result_warnings([result], db)

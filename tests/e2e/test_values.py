@@ -88,3 +88,20 @@ def test_bench_up_warns_about_a_setup_that_lifts_the_wheel_off(tmp_path: Path) -
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     assert "bench up: warning: the wheel lifts off" in result.stderr
+
+
+@pytest.mark.no_timing
+def test_bench_up_warns_about_a_full_car_set_up_that_lifts_a_wheel_off(tmp_path: Path) -> None:
+    """The full car's preview (bench.sim.full_car_check) on the real command: the warning on
+    stderr before the run, and the run itself goes on (exit 0)."""
+    port = random.Random().randrange(40000, 60000)
+    result = run_bench(
+        ["up", "--vehicle", "full", "--duration", "2", "--quiet", "--log-dir", str(tmp_path),
+         "--road", "sine:amp=0.05,freq=14", "--interface", "udp_multicast", "--channel",
+         "239.192.77.1", "--bus-kwargs", f"port={port}", "hop_limit=0"], timeout_s=120,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    warnings = [line for line in result.stderr.splitlines() if "warning" in line]
+    assert len(warnings) == 1, result.stderr
+    assert warnings[0].startswith("bench up: warning: a wheel lifts off ")
+    assert "bench up summary: duration 2 s reached" in result.stdout + result.stderr
