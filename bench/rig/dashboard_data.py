@@ -27,6 +27,7 @@ import numpy as np
 
 from bench.contract import signals
 from bench.contract.dbc import BenchDatabase
+from bench.contract.errors import DbcError
 from bench.contract.frames import frame_bits, frame_time_s
 from bench.contract.protocol import NODES
 from bench.rig.column_grid import ColumnGrid
@@ -51,7 +52,9 @@ LOAD_WINDOW_S = 1.0
 
 @dataclass(frozen=True)
 class Chart:
-    """One strip chart: a signal of a message, with its DBC unit."""
+    """One charted series: a signal of a message, with its DBC unit, drawn in the strip chart
+    ``panel`` (the quarter car: one series a panel, ``legend`` ""; the full car: a series per
+    corner, ``legend`` FL, FR, RL or RR)."""
 
     key: str
     label: str
@@ -60,6 +63,9 @@ class Chart:
     unit: str
     scale: float = 1.0
     """Shown value = decoded value * scale (spring travel in mm)."""
+    panel: str = ""
+    """The key of the strip chart it is drawn in (the quarter car's: ``key``)."""
+    legend: str = ""
 
 
 _LABELS = {
@@ -70,30 +76,49 @@ _LABELS = {
     "current": ("damper current", 1.0, ""),
     "damper_state": ("damper state", 1.0, ""),
 }
+_FULL_CAR_SIGNALS = {
+    "body_accel": "BodyAccel",
+    "wheel_accel": "WheelAccel",
+    "wheel_load": "WheelLoad",
+    "spring_travel": "SpringTravel",
+    "current": "Current",
+    "damper_state": "DamperState",
+}
+"""The full car's signal of each panel, one per corner: {name}FL, {name}FR, {name}RL, {name}RR
+where a cyclic frame of the profile carries it."""
+CORNERS = ("FL", "FR", "RL", "RR")
 
 
 def charts(db: BenchDatabase) -> list[Chart]:
-    """The dashboard's charts: the live view's key signals plus the wheel acceleration (the
-    quarter car's, or the full car's front-left corner)."""
-    keys = key_signals(db)
+    """The dashboard's series: the live view's key signals plus the wheel acceleration, one
+    panel each; the quarter car's signals, or every corner of the full car in each panel (the
+    corners its profile carries)."""
     if db.vehicle == "quarter":
-        wheel = (signals.SENS_ACCEL, "WheelAccel")
+        keys = {**key_signals(db), "wheel_accel": (signals.SENS_ACCEL, "WheelAccel")}
+        figures = {panel: [("", keys[panel])] for panel in _LABELS}
     else:
-        wheel = (db.signal_message("WheelAccelFL"), "WheelAccelFL")
-    figures = {
-        "body_accel": keys["body_accel"],
-        "wheel_accel": wheel,
-        "wheel_load": keys["wheel_load"],
-        "spring_travel": keys["spring_travel"],
-        "current": keys["current"],
-        "damper_state": keys["damper_state"],
-    }
+        figures = {
+            panel: [(corner, (message, f"{name}{corner}")) for corner in CORNERS
+                    if (message := _cyclic_message(db, f"{name}{corner}")) is not None]
+            for panel, name in _FULL_CAR_SIGNALS.items()
+        }  # fmt: skip
     out = []
-    for key, (message, signal) in figures.items():
-        label, scale, unit = _LABELS[key]
-        dbc_unit = db.db.get_message_by_name(message).get_signal_by_name(signal).unit or ""
-        out.append(Chart(key, label, message, signal, unit or dbc_unit, scale))
+    for panel, series in figures.items():
+        label, scale, unit = _LABELS[panel]
+        for corner, (message, signal) in series:
+            dbc_unit = db.db.get_message_by_name(message).get_signal_by_name(signal).unit or ""
+            key = f"{panel}_{corner.lower()}" if corner else panel
+            out.append(Chart(key, label, message, signal, unit or dbc_unit, scale, panel, corner))
     return out
+
+
+def _cyclic_message(db: BenchDatabase, signal: str) -> str | None:
+    """The cyclic message that carries a signal (a sensor frame, not the truth frames); None
+    when none does (the body acceleration over the rear right is truth only)."""
+    try:
+        return db.signal_message(signal)
+    except DbcError:
+        return None
 
 
 def decimate_minmax(

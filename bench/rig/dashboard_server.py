@@ -109,7 +109,7 @@ def config_message(db: BenchDatabase, data: DashboardData, bus_name: str) -> dic
         "tick_hz": TICK_HZ,
         "charts": [
             {"key": c.key, "label": c.label, "message": c.message, "signal": c.signal,
-             "unit": c.unit}
+             "unit": c.unit, "panel": c.panel, "legend": c.legend}
             for c in data.charts
         ],
         "params": [

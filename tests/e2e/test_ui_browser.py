@@ -262,3 +262,70 @@ def test_sigterm_with_a_page_open_ends_at_once(bus_args: list[str], tmp_path: Pa
             proc.kill()
     assert code == 1001 and waited_s < 5, (code, waited_s)
     assert rc == 0, (tmp_path / "ui.out").read_text()
+
+
+def test_the_full_cars_dashboard_shows_every_corner(bus_args: list[str], tmp_path: Path) -> None:
+    """`bench up --vehicle full` and `bench ui --dbc dbc/full_car_fd.dbc`: six strip charts,
+    each with a series and a legend per corner its sensor frames carry (three body
+    accelerometers, four of everything else), every series' value live and the front-left one
+    on the canvas, the running strategy in the strategy control, no console error.
+    BENCH_UI_SCREENSHOT_FULL=PATH saves the screenshot (the README's
+    docs/figures/ui-dashboard-full-car.png is made so)."""
+    assert Path(CHROMIUM).exists(), "needs Debian's chromium: apt-get install chromium"
+    from playwright import sync_api
+
+    from bench.contract.dbc import FULL_CAR_DBC_PATHS
+
+    fd = str(FULL_CAR_DBC_PATHS["fd"])
+    bench = start_bench(["up", "--vehicle", "full", "--quiet", "--log-dir",
+                         str(tmp_path / "logs"), *bus_args], tmp_path / "up.out")  # fmt: skip
+    ui = None
+    problems: list[str] = []
+    shot = tmp_path / "ui-dashboard-full-car.png"
+    try:
+        ui, url = _start_ui(["--dbc", fd, *bus_args], tmp_path / "ui.out")
+        with sync_api.sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,
+                                        args=["--no-sandbox"])  # fmt: skip
+            try:
+                page = browser.new_page(viewport={"width": 1400, "height": 1050})
+                page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+                page.on("pageerror", lambda e: problems.append(str(e)))
+                page.goto(url)
+                page.wait_for_function(
+                    "document.querySelectorAll('#nodes tbody tr td.state-RUN').length === 3",
+                    timeout=90_000,
+                )
+                page.wait_for_function("window.dashboard.seq > 10", timeout=30_000)
+                # The strategy control shows the running strategy until the user picks one.
+                assert page.input_value("#strategy-select") == "skyhook"
+                legends = page.evaluate(
+                    "window.dashboard.panels.map(p => [p.key, p.series.map(s => s.legend)])"
+                )
+                four = ["FL", "FR", "RL", "RR"]
+                assert legends == [
+                    ["body_accel", ["FL", "FR", "RL"]], ["wheel_accel", four],
+                    ["wheel_load", four], ["spring_travel", four], ["current", four],
+                    ["damper_state", four],
+                ]  # fmt: skip
+                assert page.locator("#charts canvas").count() == 6
+                assert page.locator("#charts .legend").count() == 23
+                last = page.evaluate("window.dashboard.last")
+                assert len(last) == 23 and all(v == v for v in last.values()), last
+                loads = [last[f"wheel_load_{c.lower()}"] for c in four]
+                assert all(2000.0 < v < 6000.0 for v in loads), loads  # near the static loads
+                # The panel's canvas carries its first series' value (the front left).
+                on_canvas = page.get_attribute("canvas[data-key=wheel_load]", "data-last")
+                assert on_canvas is not None and 2000.0 < float(on_canvas) < 6000.0, on_canvas
+                page.screenshot(path=str(shot), full_page=True)
+            finally:
+                browser.close()
+    finally:
+        if ui is not None:
+            assert _stop(ui) == 0, (tmp_path / "ui.out").read_text()
+            assert "Traceback" not in (tmp_path / "ui.out").read_text()
+        _stop(bench)
+    assert shot.stat().st_size > 10_000
+    if os.environ.get("BENCH_UI_SCREENSHOT_FULL"):
+        shutil.copyfile(shot, os.environ["BENCH_UI_SCREENSHOT_FULL"])
+    assert problems == [], problems

@@ -3,7 +3,10 @@
 // per chart its minima and maxima per column, then each chart's last value), JSON "health",
 // "result" and "error" messages. Commands go back as JSON. The strip charts are drawn on
 // canvases by hand: one vertical min-max stroke per pixel column, joined column to column.
-// window.dashboard exposes the state for tests (seq, last, stats).
+// A "chart" of the binary message is one series; the config names the panel (one canvas) it
+// is drawn in: the quarter car has one series a panel, the full car one per corner (FL, FR,
+// RL, RR in CORNER_COLORS, with a legend). window.dashboard exposes the state for tests (seq,
+// last per series key, panels, stats).
 "use strict";
 
 const dashboard = {
@@ -13,6 +16,7 @@ const dashboard = {
   last: {},
   health: null,
   charts: [],
+  panels: [],
   pending: {},
   nextId: 1,
   stats: { chartHz: 0, drawMs: 0, messages: 0 },
@@ -22,6 +26,7 @@ window.dashboard = dashboard;
 
 const FIXED_RANGES = { damper_state: [-0.2, 3.2] };
 const COLORS = ["#1d3557", "#457b9d", "#2a9d8f", "#e76f51", "#8e44ad", "#6c757d"];
+const CORNER_COLORS = { FL: "#1f77b4", FR: "#ff7f0e", RL: "#2ca02c", RR: "#d62728" };
 
 function $(id) { return document.getElementById(id); }
 
@@ -71,39 +76,74 @@ function show(element, ok, text) {
 function buildCharts(config) {
   const box = $("charts");
   box.textContent = "";
-  dashboard.charts = config.charts.map((c, k) => {
-    const wrap = el("div", { class: "chart", id: "chart-" + c.key });
-    const title = el("div", { class: "title" });
-    title.appendChild(el("span", {}, `${c.label} (${c.signal}${c.unit ? ", " + c.unit : ""})`));
-    const value = el("b", { class: "value" }, "-");
-    title.appendChild(value);
-    const canvas = el("canvas", { "data-key": c.key });
-    wrap.appendChild(title);
-    wrap.appendChild(canvas);
-    box.appendChild(wrap);
-    return { ...c, canvas, value, color: COLORS[k % COLORS.length] };
+  const panels = new Map();
+  dashboard.charts = config.charts.map((c) => {
+    const key = c.panel || c.key;
+    let panel = panels.get(key);
+    if (!panel) {
+      const wrap = el("div", { class: "chart", id: "chart-" + key });
+      const title = el("div", { class: "title" });
+      const name = el("span", {}, "");
+      title.appendChild(name);
+      const values = el("span", { class: "values" });
+      title.appendChild(values);
+      const canvas = el("canvas", { "data-key": key });
+      wrap.appendChild(title);
+      wrap.appendChild(canvas);
+      box.appendChild(wrap);
+      panel = { key, canvas, values, name, series: [], color: COLORS[panels.size % COLORS.length] };
+      panels.set(key, panel);
+    }
+    const value = el("b", { class: "value", "data-series": c.key }, "-");
+    if (c.legend) {
+      const color = CORNER_COLORS[c.legend] || COLORS[panel.series.length % COLORS.length];
+      const item = el("span", { class: "legend" });
+      item.appendChild(el("i", { style: "background:" + color }));
+      item.appendChild(document.createTextNode(c.legend + " "));
+      item.appendChild(value);
+      panel.values.appendChild(item);
+      const ch = { ...c, panel, value, color };
+      panel.series.push(ch);
+      return ch;
+    }
+    panel.values.appendChild(value);
+    const ch = { ...c, panel, value, color: panel.color };
+    panel.series.push(ch);
+    return ch;
   });
+  dashboard.panels = [...panels.values()];
+  for (const panel of dashboard.panels) {  // e.g. "wheel load (WheelLoadFL/FR/RL/RR, N)"
+    const first = panel.series[0];
+    const legends = panel.series.map((ch) => ch.legend).filter((l) => l);
+    const signal = legends.length
+      ? first.signal.slice(0, -first.legend.length) + legends.join("/") : first.signal;
+    panel.name.textContent = `${first.label} (${signal}${first.unit ? ", " + first.unit : ""})`;
+  }
   sizeCharts();
 }
 
 function sizeCharts() {
   let columns = 600;
-  for (const ch of dashboard.charts) {
-    const width = Math.max(50, Math.floor(ch.canvas.clientWidth));
-    ch.canvas.width = width;
-    ch.canvas.height = Math.max(40, Math.floor(ch.canvas.clientHeight));
+  for (const panel of dashboard.panels) {
+    const width = Math.max(50, Math.floor(panel.canvas.clientWidth));
+    panel.canvas.width = width;
+    panel.canvas.height = Math.max(40, Math.floor(panel.canvas.clientHeight));
     columns = width;
   }
   send({ type: "hello", columns: Math.min(4096, columns) });
 }
 
-function drawChart(ch, lo, hi, windowS) {
-  const ctx = ch.canvas.getContext("2d");
-  const w = ch.canvas.width, h = ch.canvas.height, n = lo.length;
+// One panel: its series as [ch, lo, hi], drawn over one y range.
+function drawPanel(panel, drawn, windowS) {
+  const canvas = panel.canvas;
+  const ctx = canvas.getContext("2d");
+  const w = canvas.width, h = canvas.height;
   ctx.clearRect(0, 0, w, h);
   let ymin = Infinity, ymax = -Infinity;
-  for (let i = 0; i < n; i++) {
-    if (lo[i] === lo[i]) { if (lo[i] < ymin) ymin = lo[i]; if (hi[i] > ymax) ymax = hi[i]; }
+  for (const [, lo, hi] of drawn) {
+    for (let i = 0; i < lo.length; i++) {
+      if (lo[i] === lo[i]) { if (lo[i] < ymin) ymin = lo[i]; if (hi[i] > ymax) ymax = hi[i]; }
+    }
   }
   ctx.fillStyle = "#55606b";
   ctx.font = "10px system-ui, sans-serif";
@@ -111,7 +151,7 @@ function drawChart(ch, lo, hi, windowS) {
     ctx.fillText("no data", w / 2 - 20, h / 2);
     return;
   }
-  const fixed = FIXED_RANGES[ch.key];
+  const fixed = FIXED_RANGES[panel.key];
   if (fixed) { ymin = fixed[0]; ymax = fixed[1]; }
   if (ymax - ymin < 1e-9) { ymin -= 0.5; ymax += 0.5; }
   const pad = (ymax - ymin) * 0.06;
@@ -125,19 +165,21 @@ function drawChart(ch, lo, hi, windowS) {
     ctx.moveTo(x, 0); ctx.lineTo(x, h);
   }
   ctx.stroke();
-  ctx.strokeStyle = ch.color;
   ctx.lineWidth = 1;
-  ctx.beginPath();
-  const sx = w / n;
-  let pen = false;
-  for (let i = 0; i < n; i++) {
-    if (lo[i] !== lo[i]) { pen = false; continue; }
-    const x = (i + 0.5) * sx;
-    const yHi = Y(hi[i]), yLo = Y(lo[i]) + (hi[i] === lo[i] ? 0.5 : 0);
-    if (pen) ctx.lineTo(x, yHi); else { ctx.moveTo(x, yHi); pen = true; }
-    ctx.lineTo(x, yLo);
+  for (const [ch, lo, hi] of drawn) {
+    ctx.strokeStyle = ch.color;
+    ctx.beginPath();
+    const n = lo.length, sx = w / n;
+    let pen = false;
+    for (let i = 0; i < n; i++) {
+      if (lo[i] !== lo[i]) { pen = false; continue; }
+      const x = (i + 0.5) * sx;
+      const yHi = Y(hi[i]), yLo = Y(lo[i]) + (hi[i] === lo[i] ? 0.5 : 0);
+      if (pen) ctx.lineTo(x, yHi); else { ctx.moveTo(x, yHi); pen = true; }
+      ctx.lineTo(x, yLo);
+    }
+    ctx.stroke();
   }
-  ctx.stroke();
   ctx.fillStyle = "#55606b";
   ctx.fillText((ymax - pad).toPrecision(4), 2, 10);
   ctx.fillText((ymin + pad).toPrecision(4), 2, h - 3);
@@ -151,16 +193,19 @@ function onCharts(buffer) {
   if (n !== dashboard.charts.length || a.length !== 4 + 2 * n * columns + n) return;
   const t0 = performance.now();
   const last = 4 + 2 * n * columns;
+  const drawn = new Map(dashboard.panels.map((panel) => [panel, []]));
   for (let k = 0; k < n; k++) {
     const ch = dashboard.charts[k];
     const base = 4 + 2 * k * columns;
-    drawChart(ch, a.subarray(base, base + columns), a.subarray(base + columns, base + 2 * columns),
-      windowS);
+    drawn.get(ch.panel).push(
+      [ch, a.subarray(base, base + columns), a.subarray(base + columns, base + 2 * columns)]);
     const v = a[last + k];
     dashboard.last[ch.key] = v;
-    ch.value.textContent = v === v ? v.toPrecision(4) + (ch.unit ? " " + ch.unit : "") : "-";
-    ch.canvas.dataset.last = String(v);
+    const unit = ch.unit && !ch.legend ? " " + ch.unit : "";  // a legend's unit is in the title
+    ch.value.textContent = v === v ? v.toPrecision(4) + unit : "-";
+    if (ch === ch.panel.series[0]) ch.panel.canvas.dataset.last = String(v);
   }
+  for (const [panel, series] of drawn) drawPanel(panel, series, windowS);
   dashboard.seq += 1;
   dashboard.frames = a[3];
   drawTimeMs += performance.now() - t0;
@@ -184,6 +229,10 @@ function onHealth(h) {
   dashboard.health = h;
   $("bus").textContent = h.bus;
   $("strategy").textContent = h.strategy;
+  const select = $("strategy-select");  // shows the running strategy until the user picks one
+  if (!select.dataset.touched && [...select.options].some((o) => o.value === h.strategy)) {
+    select.value = h.strategy;
+  }
   $("bus-load").textContent = (100 * h.bus_load).toFixed(1) + " %";
   $("frame-rate").textContent = h.frames_per_s.toFixed(0);
   const rec = h.recording;
@@ -257,6 +306,7 @@ function buildControls(config) {
 }
 
 function wireControls() {
+  $("strategy-select").addEventListener("change", (e) => { e.target.dataset.touched = "1"; });
   $("strategy-apply").addEventListener("click", () =>
     send({ type: "strategy", name: $("strategy-select").value }, $("strategy-result")));
   $("fault-inject").addEventListener("click", () =>

@@ -147,3 +147,60 @@ def test_health_rows_from_status_pages() -> None:
     ]
     assert not next(n for n in health["nodes"] if n["name"] == "PLANT")["seen"]
     assert health["frames"] == 2 and health["bus_load"] > 0
+
+
+def test_the_quarter_car_has_one_series_a_panel() -> None:
+    got = [(c.key, c.panel, c.legend, c.message, c.signal) for c in charts(DB)]
+    assert got == [
+        ("body_accel", "body_accel", "", "SENS_ACCEL", "BodyAccel"),
+        ("wheel_accel", "wheel_accel", "", "SENS_ACCEL", "WheelAccel"),
+        ("wheel_load", "wheel_load", "", "SENS_LOAD_TRAVEL", "WheelLoad"),
+        ("spring_travel", "spring_travel", "", "SENS_LOAD_TRAVEL", "SpringTravel"),
+        ("current", "current", "", "DAMPER_STATE", "Current"),
+        ("damper_state", "damper_state", "", "DAMPER_STATE", "DamperState"),
+    ]
+
+
+@pytest.mark.parametrize("dbc", ["full_car_fd.dbc", "full_car_classic.dbc"])
+def test_the_full_car_has_every_corner_its_sensor_frames_carry(dbc: str) -> None:
+    db = load_database(str(DB.path.parent / dbc))
+    series = charts(db)
+    panels: dict[str, list[str]] = {}
+    for c in series:
+        panels.setdefault(c.panel, []).append(c.legend)
+        assert c.key == f"{c.panel}_{c.legend.lower()}"
+        assert c.signal == c.signal.removesuffix(c.legend) + c.legend
+        assert c.message == db.signal_message(c.signal)  # a cyclic frame, not the truth
+    four = ["FL", "FR", "RL", "RR"]
+    assert panels == {
+        "body_accel": ["FL", "FR", "RL"],  # the three body accelerometers
+        "wheel_accel": four,
+        "wheel_load": four,
+        "spring_travel": four,
+        "current": four,
+        "damper_state": four,
+    }
+
+
+def test_a_full_car_spike_shows_in_its_own_corner_only() -> None:
+    db = load_database(str(DB.path.parent / "full_car_fd.dbc"))
+    data = DashboardData(db)
+    load = next(c for c in data.charts if c.key == "wheel_load_rr")
+    codec = FrameCodec(db, load.message)
+    now = 1_000_000.0
+    others = [s.name for s in codec.message.signals if s.name not in ("Crc", "Counter")]
+    for k in range(500):
+        values = {n: 3700.0 if n.startswith("WheelLoad") else 0.0 for n in others}
+        values["WheelLoadRR"] = 9000.0 if k == 300 else 3700.0
+        msg = codec.encode(values, k % 16)
+        msg.timestamp = now - 1.0 + k * 0.002
+        data.feed(msg)
+    snap = data.snapshot(100, now_s=now)
+    n = len(data.charts)
+    top = {}
+    for k, c in enumerate(data.charts):
+        if c.panel == "wheel_load":
+            top[c.legend] = float(np.nanmax(snap[4 + 2 * k * 100 + 100 : 4 + 2 * k * 100 + 200]))
+    assert snap[1] == n
+    assert top["RR"] == pytest.approx(9000.0, abs=1.0)
+    assert all(top[c] == pytest.approx(3700.0, abs=1.0) for c in ("FL", "FR", "RL"))
