@@ -264,6 +264,7 @@ def test_sigterm_with_a_page_open_ends_at_once(bus_args: list[str], tmp_path: Pa
     assert rc == 0, (tmp_path / "ui.out").read_text()
 
 
+@pytest.mark.no_timing  # judges what the page shows, not how fast: beside the unit tests
 def test_the_full_cars_dashboard_shows_every_corner(bus_args: list[str], tmp_path: Path) -> None:
     """`bench up --vehicle full` and `bench ui --dbc dbc/full_car_fd.dbc`: six strip charts,
     each with a series and a legend per corner its sensor frames carry (three body
@@ -317,6 +318,9 @@ def test_the_full_cars_dashboard_shows_every_corner(bus_args: list[str], tmp_pat
                 # The panel's canvas carries its first series' value (the front left).
                 on_canvas = page.get_attribute("canvas[data-key=wheel_load]", "data-last")
                 assert on_canvas is not None and 2000.0 < float(on_canvas) < 6000.0, on_canvas
+                # The screenshot after some 6 s more of charts (150 at 25 Hz): most of the
+                # window drawn, the nodes' rates settled.
+                page.wait_for_function("window.dashboard.seq > 150", timeout=60_000)
                 page.screenshot(path=str(shot), full_page=True)
             finally:
                 browser.close()
