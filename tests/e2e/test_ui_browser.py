@@ -10,6 +10,7 @@ docs/figures/ui-dashboard.png is made so)."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import os
 import re
 import shutil
@@ -18,6 +19,7 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -72,6 +74,29 @@ def _ctrl_strategy(bus_args: list[str]) -> str:
         bus.shutdown()
 
 
+@contextlib.contextmanager
+def _dashboard_page(url: str, problems: list[str]) -> Iterator[Any]:
+    """The page in headless Chromium (viewport 1400 x 1050), its console errors and page
+    errors appended to ``problems``, once the node table has every node in state RUN."""
+    from playwright import sync_api  # the dev extra has it
+
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,
+                                    args=["--no-sandbox"])  # fmt: skip
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 1050})
+            page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: problems.append(str(e)))
+            page.goto(url)
+            page.wait_for_function(  # every node's heartbeat, in state RUN
+                "document.querySelectorAll('#nodes tbody tr td.state-RUN').length === 3",
+                timeout=90_000,
+            )
+            yield page
+        finally:
+            browser.close()
+
+
 @pytest.fixture
 def bench_and_ui(bus_args: list[str], tmp_path: Path) -> Iterator[str]:
     bench = start_bench(
@@ -93,105 +118,91 @@ def bench_and_ui(bus_args: list[str], tmp_path: Path) -> Iterator[str]:
 def test_the_dashboard_in_chromium(bench_and_ui: str, bus_args: list[str], tmp_path: Path) -> None:
     # Fails, never skips, without the browser: .ci/run installs it (as gcc for the FMU tests).
     assert Path(CHROMIUM).exists(), "needs Debian's chromium: apt-get install chromium"
-    from playwright import sync_api  # the dev extra has it
 
     problems: list[str] = []
-    with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,
-                                    args=["--no-sandbox"])  # fmt: skip
-        try:
-            page = browser.new_page(viewport={"width": 1400, "height": 1050})
-            page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
-            page.on("pageerror", lambda e: problems.append(str(e)))
-            page.goto(bench_and_ui)
-            page.wait_for_function(  # every node's heartbeat, in state RUN
-                "document.querySelectorAll('#nodes tbody tr td.state-RUN').length === 3",
-                timeout=90_000,
-            )
-            page.wait_for_function("window.dashboard.seq > 5", timeout=30_000)
-            # The charts update: the last values differ between two reads.
-            first = page.evaluate("JSON.stringify(window.dashboard.last)")
-            page.wait_for_function(
-                f"JSON.stringify(window.dashboard.last) !== {first!r}", timeout=10_000
-            )
-            seq = page.evaluate("window.dashboard.seq")
-            page.wait_for_function(f"window.dashboard.seq > {seq} + 5", timeout=10_000)
-            assert page.get_attribute("canvas[data-key=body_accel]", "data-last") not in (
-                None, "NaN",
-            )  # fmt: skip
+    with _dashboard_page(bench_and_ui, problems) as page:
+        page.wait_for_function("window.dashboard.seq > 5", timeout=30_000)
+        # The charts update: the last values differ between two reads.
+        first = page.evaluate("JSON.stringify(window.dashboard.last)")
+        page.wait_for_function(
+            f"JSON.stringify(window.dashboard.last) !== {first!r}", timeout=10_000
+        )
+        seq = page.evaluate("window.dashboard.seq")
+        page.wait_for_function(f"window.dashboard.seq > {seq} + 5", timeout=10_000)
+        assert page.get_attribute("canvas[data-key=body_accel]", "data-last") not in (
+            None, "NaN",
+        )  # fmt: skip
 
-            # minimax chosen on the page: the controller acknowledges it, on the bus too.
-            page.select_option("#strategy-select", "minimax")
-            page.click("#strategy-apply")
-            result = page.locator("#strategy-result")
-            page.wait_for_function(
-                "!document.getElementById('strategy-result').textContent.startsWith('sent')",
-                timeout=30_000,
-            )
-            assert result.inner_text() == "CTRL acknowledged strategy=minimax"
-            assert _ctrl_strategy(bus_args) == "minimax"
-            page.wait_for_function(
-                "document.getElementById('strategy').textContent === 'minimax'", timeout=10_000
-            )
+        # minimax chosen on the page: the controller acknowledges it, on the bus too.
+        page.select_option("#strategy-select", "minimax")
+        page.click("#strategy-apply")
+        result = page.locator("#strategy-result")
+        page.wait_for_function(
+            "!document.getElementById('strategy-result').textContent.startsWith('sent')",
+            timeout=30_000,
+        )
+        assert result.inner_text() == "CTRL acknowledged strategy=minimax"
+        assert _ctrl_strategy(bus_args) == "minimax"
+        page.wait_for_function(
+            "document.getElementById('strategy').textContent === 'minimax'", timeout=10_000
+        )
 
-            # An out-of-range value is refused, and the refusal is shown beside the input.
-            page.fill("input[data-param='minimax.lead_s']", "5")
-            page.click("tr[data-param='minimax.lead_s'] button")
-            answer = page.locator("td[data-answer='minimax.lead_s']")
-            answer.filter(has_text="out of range").wait_for(timeout=10_000)
-            assert "minimax.lead_s = 5 is out of range [0, 0.1] s" in answer.inner_text()
-            assert "refused" in (answer.get_attribute("class") or "")
-            assert answer.is_visible()
-            # A good value is acknowledged by its owner.
-            page.fill("input[data-param='minimax.lead_s']", "0.02")
-            page.click("tr[data-param='minimax.lead_s'] button")
-            answer.filter(has_text="acknowledged").wait_for(timeout=30_000)
-            assert answer.inner_text() == "CTRL acknowledged minimax.lead_s=0.02"
+        # An out-of-range value is refused, and the refusal is shown beside the input.
+        page.fill("input[data-param='minimax.lead_s']", "5")
+        page.click("tr[data-param='minimax.lead_s'] button")
+        answer = page.locator("td[data-answer='minimax.lead_s']")
+        answer.filter(has_text="out of range").wait_for(timeout=10_000)
+        assert "minimax.lead_s = 5 is out of range [0, 0.1] s" in answer.inner_text()
+        assert "refused" in (answer.get_attribute("class") or "")
+        assert answer.is_visible()
+        # A good value is acknowledged by its owner.
+        page.fill("input[data-param='minimax.lead_s']", "0.02")
+        page.click("tr[data-param='minimax.lead_s'] button")
+        answer.filter(has_text="acknowledged").wait_for(timeout=30_000)
+        assert answer.inner_text() == "CTRL acknowledged minimax.lead_s=0.02"
 
-            # A fault from the page: the sending node applies it, and clears it after 1 s.
-            page.fill("#fault-spec", "corrupt:DAMPER_CMD:0.5+1s")
-            page.click("#fault-inject")
-            fault = page.locator("#fault-result")
-            fault.filter(has_text="applied").wait_for(timeout=30_000)
-            assert fault.inner_text().startswith("CTRL applied corrupt:DAMPER_CMD:0.5"), (
-                fault.inner_text()
-            )
-            assert "clearing it after 1 s" in fault.inner_text()
-            fault.filter(has_text="cleared").wait_for(timeout=30_000)
+        # A fault from the page: the sending node applies it, and clears it after 1 s.
+        page.fill("#fault-spec", "corrupt:DAMPER_CMD:0.5+1s")
+        page.click("#fault-inject")
+        fault = page.locator("#fault-result")
+        fault.filter(has_text="applied").wait_for(timeout=30_000)
+        assert fault.inner_text().startswith("CTRL applied corrupt:DAMPER_CMD:0.5"), (
+            fault.inner_text()
+        )
+        assert "clearing it after 1 s" in fault.inner_text()
+        fault.filter(has_text="cleared").wait_for(timeout=30_000)
 
-            # A recording started and stopped on the page: a log file python-can reads back.
-            recording = tmp_path / "from-the-page.log"
-            page.fill("#record-path", str(recording))
-            page.click("#record-start")
-            record = page.locator("#record-result")
-            record.filter(has_text="recording to").wait_for(timeout=10_000)
-            page.locator("#recording-state").filter(has_text="recording").wait_for(timeout=10_000)
-            time.sleep(1.5)
-            page.click("#record-stop")
-            record.filter(has_text="recorded").wait_for(timeout=10_000)
-            written = int(record.inner_text().split()[1])
-            import can
+        # A recording started and stopped on the page: a log file python-can reads back.
+        recording = tmp_path / "from-the-page.log"
+        page.fill("#record-path", str(recording))
+        page.click("#record-start")
+        record = page.locator("#record-result")
+        record.filter(has_text="recording to").wait_for(timeout=10_000)
+        page.locator("#recording-state").filter(has_text="recording").wait_for(timeout=10_000)
+        time.sleep(1.5)
+        page.click("#record-stop")
+        record.filter(has_text="recorded").wait_for(timeout=10_000)
+        written = int(record.inner_text().split()[1])
+        import can
 
-            frames = list(can.LogReader(str(recording)))
-            assert written == len(frames) > 1000, (written, len(frames))  # 2,000 frames/s
-            page.wait_for_function(  # the next health message (4 a second) shows it stopped
-                "!document.getElementById('recording-state').textContent.includes('recording')",
-                timeout=5_000,
-            )
+        frames = list(can.LogReader(str(recording)))
+        assert written == len(frames) > 1000, (written, len(frames))  # 2,000 frames/s
+        page.wait_for_function(  # the next health message (4 a second) shows it stopped
+            "!document.getElementById('recording-state').textContent.includes('recording')",
+            timeout=5_000,
+        )
 
-            # A malformed message from the page: an error shown in the page's messages.
-            page.evaluate("window.dashboard.sendRaw('{not json')")
-            page.locator("#log li.error").first.wait_for(timeout=10_000)
-            assert "message is not JSON" in page.locator("#log li.error").first.inner_text()
+        # A malformed message from the page: an error shown in the page's messages.
+        page.evaluate("window.dashboard.sendRaw('{not json')")
+        page.locator("#log li.error").first.wait_for(timeout=10_000)
+        assert "message is not JSON" in page.locator("#log li.error").first.inner_text()
 
-            page.wait_for_function(
-                "document.querySelectorAll('#nodes tbody tr td.state-RUN').length === 3",
-                timeout=30_000,
-            )
-            shot = tmp_path / "ui-dashboard.png"
-            page.screenshot(path=str(shot), full_page=True)
-        finally:
-            browser.close()
+        page.wait_for_function(
+            "document.querySelectorAll('#nodes tbody tr td.state-RUN').length === 3",
+            timeout=30_000,
+        )
+        shot = tmp_path / "ui-dashboard.png"
+        page.screenshot(path=str(shot), full_page=True)
     assert shot.stat().st_size > 10_000
     if os.environ.get("BENCH_UI_SCREENSHOT"):
         shutil.copyfile(shot, os.environ["BENCH_UI_SCREENSHOT"])
@@ -273,7 +284,6 @@ def test_the_full_cars_dashboard_shows_every_corner(bus_args: list[str], tmp_pat
     BENCH_UI_SCREENSHOT_FULL=PATH saves the screenshot (the README's
     docs/figures/ui-dashboard-full-car.png is made so)."""
     assert Path(CHROMIUM).exists(), "needs Debian's chromium: apt-get install chromium"
-    from playwright import sync_api
 
     from bench.contract.dbc import FULL_CAR_DBC_PATHS
 
@@ -285,45 +295,32 @@ def test_the_full_cars_dashboard_shows_every_corner(bus_args: list[str], tmp_pat
     shot = tmp_path / "ui-dashboard-full-car.png"
     try:
         ui, url = _start_ui(["--dbc", fd, *bus_args], tmp_path / "ui.out")
-        with sync_api.sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,
-                                        args=["--no-sandbox"])  # fmt: skip
-            try:
-                page = browser.new_page(viewport={"width": 1400, "height": 1050})
-                page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
-                page.on("pageerror", lambda e: problems.append(str(e)))
-                page.goto(url)
-                page.wait_for_function(
-                    "document.querySelectorAll('#nodes tbody tr td.state-RUN').length === 3",
-                    timeout=90_000,
-                )
-                page.wait_for_function("window.dashboard.seq > 10", timeout=30_000)
-                # The strategy control shows the running strategy until the user picks one.
-                assert page.input_value("#strategy-select") == "skyhook"
-                legends = page.evaluate(
-                    "window.dashboard.panels.map(p => [p.key, p.series.map(s => s.legend)])"
-                )
-                four = ["FL", "FR", "RL", "RR"]
-                assert legends == [
-                    ["body_accel", ["FL", "FR", "RL"]], ["wheel_accel", four],
-                    ["wheel_load", four], ["spring_travel", four], ["current", four],
-                    ["damper_state", four],
-                ]  # fmt: skip
-                assert page.locator("#charts canvas").count() == 6
-                assert page.locator("#charts .legend").count() == 23
-                last = page.evaluate("window.dashboard.last")
-                assert len(last) == 23 and all(v == v for v in last.values()), last
-                loads = [last[f"wheel_load_{c.lower()}"] for c in four]
-                assert all(2000.0 < v < 6000.0 for v in loads), loads  # near the static loads
-                # The panel's canvas carries its first series' value (the front left).
-                on_canvas = page.get_attribute("canvas[data-key=wheel_load]", "data-last")
-                assert on_canvas is not None and 2000.0 < float(on_canvas) < 6000.0, on_canvas
-                # The screenshot after some 6 s more of charts (150 at 25 Hz): most of the
-                # window drawn, the nodes' rates settled.
-                page.wait_for_function("window.dashboard.seq > 150", timeout=60_000)
-                page.screenshot(path=str(shot), full_page=True)
-            finally:
-                browser.close()
+        with _dashboard_page(url, problems) as page:
+            page.wait_for_function("window.dashboard.seq > 10", timeout=30_000)
+            # The strategy control shows the running strategy until the user picks one.
+            assert page.input_value("#strategy-select") == "skyhook"
+            legends = page.evaluate(
+                "window.dashboard.panels.map(p => [p.key, p.series.map(s => s.legend)])"
+            )
+            four = ["FL", "FR", "RL", "RR"]
+            assert legends == [
+                ["body_accel", ["FL", "FR", "RL"]], ["wheel_accel", four],
+                ["wheel_load", four], ["spring_travel", four], ["current", four],
+                ["damper_state", four],
+            ]  # fmt: skip
+            assert page.locator("#charts canvas").count() == 6
+            assert page.locator("#charts .legend").count() == 23
+            last = page.evaluate("window.dashboard.last")
+            assert len(last) == 23 and all(v == v for v in last.values()), last
+            loads = [last[f"wheel_load_{c.lower()}"] for c in four]
+            assert all(2000.0 < v < 6000.0 for v in loads), loads  # near the static loads
+            # The panel's canvas carries its first series' value (the front left).
+            on_canvas = page.get_attribute("canvas[data-key=wheel_load]", "data-last")
+            assert on_canvas is not None and 2000.0 < float(on_canvas) < 6000.0, on_canvas
+            # The screenshot after some 6 s more of charts (150 at 25 Hz): most of the
+            # window drawn, the nodes' rates settled.
+            page.wait_for_function("window.dashboard.seq > 150", timeout=60_000)
+            page.screenshot(path=str(shot), full_page=True)
     finally:
         if ui is not None:
             assert _stop(ui) == 0, (tmp_path / "ui.out").read_text()
