@@ -53,8 +53,9 @@ def chosen_command(argv: Sequence[str]) -> str | None:
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The parser with every registered subcommand, or with ``only`` that one: a run of one
     subcommand then loads neither the other subcommands' modules nor what their register()
-    imports (about 0.6 s of start-up for `bench status`). Help, usage errors and an unknown
-    subcommand get the full parser, so they list every subcommand."""
+    imports (`bench status`'s parser alone took 0.14-0.19 s here, the full one 0.39-0.54 s, on
+    a loaded host). Help, usage errors and an unknown subcommand get the full parser, so they
+    list every subcommand."""
     parser = OneLineArgumentParser(
         prog="bench",
         description="Hardware-in-the-loop bench for semi-active suspension control over CAN.",
