@@ -95,19 +95,18 @@ function buildCharts(config) {
       panels.set(key, panel);
     }
     const value = el("b", { class: "value", "data-series": c.key }, "-");
-    if (c.legend) {
-      const color = CORNER_COLORS[c.legend] || COLORS[panel.series.length % COLORS.length];
+    let color = panel.color;
+    if (c.legend) {  // a corner of the full car: its colour, its name and value in the legend
+      color = CORNER_COLORS[c.legend] || COLORS[panel.series.length % COLORS.length];
       const item = el("span", { class: "legend" });
       item.appendChild(el("i", { style: "background:" + color }));
       item.appendChild(document.createTextNode(c.legend + " "));
       item.appendChild(value);
       panel.values.appendChild(item);
-      const ch = { ...c, panel, value, color };
-      panel.series.push(ch);
-      return ch;
+    } else {
+      panel.values.appendChild(value);
     }
-    panel.values.appendChild(value);
-    const ch = { ...c, panel, value, color: panel.color };
+    const ch = { ...c, panel, value, color };
     panel.series.push(ch);
     return ch;
   });
