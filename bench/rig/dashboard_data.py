@@ -86,7 +86,6 @@ _FULL_CAR_SIGNALS = {
 }
 """The full car's signal of each panel, one per corner: {name}FL, {name}FR, {name}RL, {name}RR
 where a cyclic frame of the profile carries it."""
-CORNERS = ("FL", "FR", "RL", "RR")
 
 
 def charts(db: BenchDatabase) -> list[Chart]:
@@ -98,7 +97,7 @@ def charts(db: BenchDatabase) -> list[Chart]:
         figures = {panel: [("", keys[panel])] for panel in _LABELS}
     else:
         figures = {
-            panel: [(corner, (message, f"{name}{corner}")) for corner in CORNERS
+            panel: [(corner, (message, f"{name}{corner}")) for corner in signals.FULL_CAR_CORNERS
                     if (message := _cyclic_message(db, f"{name}{corner}")) is not None]
             for panel, name in _FULL_CAR_SIGNALS.items()
         }  # fmt: skip
