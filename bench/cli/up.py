@@ -164,24 +164,55 @@ def _nodes_left_out(values: list[str]) -> frozenset[str]:
     return frozenset(out)
 
 
-def _warn_about_the_setup(args: argparse.Namespace) -> None:
+def _setup_warnings(args: argparse.Namespace) -> list[str]:
     """One line per legal but implausible part of the set-up (bench.sim.setup_check, and
     bench.sim.full_car_check for the full car), from a short SIL preview of the same road,
     sensors and strategy; a bad road or strategy is left to the rig's own checks (one line,
     exit 2). With --fmu there is no preview: it would judge the built-in plant, not the
     user's."""
-    import sys
-
     from bench.contract.errors import ConfigError
 
     if args.fmu is not None:
-        return
+        return []
     try:
         warnings = _full_car_preview(args) if args.vehicle == "full" else _preview(args)
     except ConfigError:
-        return
-    for warning in warnings:
-        print(f"bench up: warning: {warning}", file=sys.stderr)
+        return []
+    return [f"bench up: warning: {warning}" for warning in warnings]
+
+
+def _warn_about_the_setup(args: argparse.Namespace) -> None:
+    """:func:`_setup_warnings` on stderr."""
+    import sys
+
+    for line in _setup_warnings(args):
+        print(line, file=sys.stderr)
+
+
+class _SetupWarnings:
+    """:func:`_setup_warnings` in a thread from construction on, printed by :meth:`print`: the
+    preview (0.1 s for the quarter car, 0.4 s for the full car) runs while run_rig checks the
+    options and listens for a running bench (0.35 s, mostly waiting), so the nodes start that
+    much sooner. A rig refused before it starts prints none."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        import threading
+
+        self._lines: list[str] = []
+        self._thread = threading.Thread(
+            target=lambda: self._lines.extend(_setup_warnings(args)),
+            name="set-up preview",
+            daemon=True,
+        )
+        self._thread.start()
+
+    def print(self) -> None:
+        """Wait for the preview, then print its warnings on stderr."""
+        import sys
+
+        self._thread.join()
+        for line in self._lines:
+            print(line, file=sys.stderr)
 
 
 def _preview(args: argparse.Namespace) -> list[str]:
@@ -222,7 +253,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(
             f"--max-restarts must be >= 0 and at most {MAX_RESTARTS}, got {args.max_restarts}"
         )
-    _warn_about_the_setup(args)
+    warnings = _SetupWarnings(args)
     options = RigOptions(
         strategy=args.strategy,
         road=args.road,  # None: the plant's default road (or the FMU's own)
@@ -249,4 +280,4 @@ def run(args: argparse.Namespace) -> int:
         vehicle=args.vehicle,
         force=args.force,
     )
-    return run_rig(options, bus_config_from_args(args))
+    return run_rig(options, bus_config_from_args(args), before_start=warnings.print)

@@ -18,7 +18,7 @@ import contextlib
 import math
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -120,10 +120,13 @@ def run_rig(
     config: BusConfig,
     out: TextIO | None = None,
     err: TextIO | None = None,
+    before_start: Callable[[], None] | None = None,
 ) -> int:
     """Run the rig until the duration ends, SIGINT/SIGTERM, or a node dies; returns the exit
     code (0, or 1 when a node died that the bench did not kill). Bad options raise ConfigError
-    before any process starts; a failed recording raises RecordingError after the summary."""
+    before any process starts; a failed recording raises RecordingError after the summary.
+    ``before_start`` is called once the options and the bus are checked, before any node
+    starts (bench up prints its set-up warnings there)."""
     from bench.contract.dbc import load_database
     from bench.contract.errors import ConfigError
     from bench.contract.faults import parse_fault_spec
@@ -169,6 +172,8 @@ def run_rig(
         bus.shutdown()
         raise
 
+    if before_start is not None:
+        before_start()
     stop_signals = stop_on_signals()
     return _Session(options, config, db, bus, schedule, out, err, stop_signals).run()
 
@@ -327,9 +332,10 @@ class _Session:
         from bench.rig.supervisor import NodeProcess, child_env, node_argv
 
         o = self.options
-        common = ["--dbc", str(self.db.path)] + (["--lockstep"] if o.lockstep else [])
-        if o.force:
-            common.append("--force")
+        # --force: each node would otherwise listen for a twin of itself for 3.5 status cycles
+        # (0.35 s) before it starts; run_rig has listened for all of them (and for another
+        # bench up) just before, or was told not to (bench up --force).
+        common = ["--dbc", str(self.db.path), "--force"] + (["--lockstep"] if o.lockstep else [])
         options = {
             "PLANT": [
                 *(["--road", o.road] if o.road is not None else []),

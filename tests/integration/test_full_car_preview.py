@@ -61,3 +61,19 @@ def test_the_warning_line_names_bench_up(capsys: pytest.CaptureFixture[str]) -> 
     lines = capsys.readouterr().err.splitlines()
     assert lines and all(line.startswith("bench up: warning: ") for line in lines)
     assert all(len(line) <= 100 for line in lines)
+
+
+def test_a_rig_refused_before_it_starts_prints_its_one_line_and_no_warning() -> None:
+    """The preview runs beside run_rig's checks (bench.cli.up._SetupWarnings) and prints only
+    when the nodes are about to start: a refused rig says one line, not a warning first."""
+    import subprocess
+    import sys
+
+    result = subprocess.run(
+        [sys.executable, "-m", "bench", "up", "--vehicle", "full", "--road", LIFTING_ROAD,
+         "--duration", "1", "--fault", "drop:NO_SUCH_FRAME:0.5@1s"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "NO_SUCH_FRAME" in lines[0], result.stderr
