@@ -60,6 +60,12 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return log
 
 
+@pytest.fixture(scope="module")
+def truth_report(recording: Path, tmp_path_factory: pytest.TempPathFactory) -> list[dict]:  # type: ignore[type-arg]
+    """The report of the recording with the FD profile, shared by the tests that read it."""
+    return _report(recording, tmp_path_factory.mktemp("truth_report"))
+
+
 def _report(path: Path, out: Path) -> list[dict]:  # type: ignore[type-arg]
     result = run_bench(["report", str(path), "--dbc", FD, "--out", str(out)], timeout_s=180)
     assert result.returncode == 0, result.stderr + result.stdout
@@ -75,19 +81,22 @@ def _by_corner(segments: list[dict]) -> dict[str, list[dict]]:  # type: ignore[t
     return {c: [s for s in segments if s["run"].endswith(f" {c}")] for c in CORNERS}
 
 
-def test_each_corner_from_the_truth_agrees_with_sil(recording: Path, tmp_path: Path) -> None:
-    corners = _by_corner(_report(recording, tmp_path / "rep"))
+def test_each_corner_from_the_truth_agrees_with_sil(truth_report: list[dict]) -> None:  # type: ignore[type-arg]
+    corners = _by_corner(truth_report)
+    sils = {}  # one SIL run per segment window (the four corners' windows are the same)
     for corner, segs in corners.items():
         assert [s["strategy"] for s in segs] == ["skyhook", "passive_hard"], (corner, segs)
         sky, hard = segs
         assert hard["metrics"]["hard_share"] > 0.99, hard["metrics"]
         assert sky["metrics"]["hard_share"] < 0.9, sky["metrics"]
-        sil = run_full_car_sil(
-            FullCarSilConfig(road=ROAD, duration_s=sky["end_s"], settle_s=sky["eval_start_s"],
-                             seed=3),
-            "skyhook",
-            DB,
-        )  # fmt: skip
+        window = (sky["end_s"], sky["eval_start_s"])
+        if window not in sils:
+            sils[window] = run_full_car_sil(
+                FullCarSilConfig(road=ROAD, duration_s=window[0], settle_s=window[1], seed=3),
+                "skyhook",
+                DB,
+            )
+        sil = sils[window]
         i = CORNERS.index(corner)
         want = sil.metrics.corners[i]
         for key in ("body_accel_rms_mps2", "wheel_load_std_n"):
@@ -95,14 +104,18 @@ def test_each_corner_from_the_truth_agrees_with_sil(recording: Path, tmp_path: P
             assert got == pytest.approx(want[key], rel=LIVE_VS_SIL_REL), (corner, key, got, want)
 
 
-def test_each_corner_from_the_sensors_alone(recording: Path, tmp_path: Path) -> None:
+def test_each_corner_from_the_sensors_alone(
+    recording: Path,
+    truth_report: list[dict],  # type: ignore[type-arg]
+    tmp_path: Path,
+) -> None:
     truth_ids = {m.frame_id for m in DB.db.messages if m.name.startswith("PLANT_TRUTH")}
     sensors_only = tmp_path / "sensors.log"
     with can.Logger(str(sensors_only)) as out:  # type: ignore[attr-defined]
         for msg in can.LogReader(str(recording)):
             if msg.arbitration_id not in truth_ids:
                 out.on_message_received(msg)
-    truth = _by_corner(_report(recording, tmp_path / "truth"))
+    truth = _by_corner(truth_report)
     result = run_bench(["report", str(sensors_only), "--dbc", FD, "--no-plots",
                         "--out", str(tmp_path / "sensors")], timeout_s=180)  # fmt: skip
     assert result.returncode == 0, result.stderr
@@ -115,9 +128,11 @@ def test_each_corner_from_the_sensors_alone(recording: Path, tmp_path: Path) -> 
 
 
 def test_without_dbc_the_profile_is_read_from_the_recording(
-    recording: Path, tmp_path: Path
+    recording: Path,
+    truth_report: list[dict],  # type: ignore[type-arg]
+    tmp_path: Path,
 ) -> None:
-    with_dbc = _report(recording, tmp_path / "with")
+    with_dbc = truth_report
     result = run_bench(["report", str(recording), "--out", str(tmp_path / "auto")], timeout_s=180)
     assert result.returncode == 0, result.stderr + result.stdout
     assert "a full-car recording; reading it with full_car_fd.dbc" in result.stdout, result.stdout
