@@ -20,11 +20,14 @@ off, the q rows are dropped: (18, 18) by (18, B). At the end one (7, 8) product 
 factors into the rate rows.
 
 So a step is d products of (18, 18) (or (22, 22)) by (18 or 22, B) plus elementwise work, all
-of it shared by the lanes. The scalar plant evaluates the same polynomial as a matrix (Horner
-in X, then one product), so the two agree to rounding, not bit for bit (measured in
-tests/unit/rt_plant/test_full_car.py). The damper maps are the scalar plant's own, on arrays;
-the outputs are :func:`rt_plant.full_car.full_car_outputs`'s formulas as products over the
-four corners (:mod:`rt_plant.full_car_batch_outputs`), to rounding too.
+of it shared by the lanes; :mod:`rt_plant.full_car_batch_kernel` runs it as one compiled loop
+over blocks of lanes (2.4x the numpy form's vehicle-steps per second at B = 100, 1.4x at
+B = 1000, the whole closed loop, scripts/bench_sil.py). The scalar plant evaluates the same
+polynomial as a matrix (Horner in X, then one product), so the two agree to rounding, not bit
+for bit (measured in tests/unit/rt_plant/test_full_car.py and
+tests/unit/rt_plant/test_full_car_batch_kernel.py). The damper maps are the scalar plant's
+own, on arrays; the outputs are :func:`rt_plant.full_car.full_car_outputs`'s formulas as
+products over the four corners (:mod:`rt_plant.full_car_batch_outputs`), to rounding too.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ from rt_plant.full_car import (
     FullCarOutputs,
     FullCarParams,
 )
+from rt_plant.full_car_batch_kernel import taylor_action
 from rt_plant.full_car_batch_outputs import BatchOutputKernel
 from rt_plant.full_car_zoh import zoh_parts
 from rt_plant.model import check_step, damper_map
@@ -59,7 +63,6 @@ class BatchFullCar:
     """
 
     __slots__ = (
-        "_big",
         "_columns",
         "_constants",
         "_damping",
@@ -69,14 +72,11 @@ class BatchFullCar:
         "_lifted",
         "_next",
         "_operators",
-        "_r",
         "_static",
         "_tire_c",
         "_tire_gain_v",
         "_tire_gain_z",
         "_tire_k",
-        "_tmp",
-        "_w",
         "batch_size",
         "dampers",
         "degree",
@@ -107,12 +107,12 @@ class BatchFullCar:
         directions[N_DOF:] = parts.b_columns
         rows = np.vstack((parts.base[0], parts.c_rows))  # (22, 14): A_0 h, c_i, t_i
         augmented = np.hstack((rows, rows @ directions))  # (22, 22), module docstring
-        # Per application: the first unscaled on the plain state, then n = d .. 2 scaled.
-        self._first = (np.ascontiguousarray(rows[:18]), np.ascontiguousarray(rows))
-        self._operators = [
-            (np.ascontiguousarray(augmented[:18, :18] / n), np.ascontiguousarray(augmented / n))
-            for n in range(self.degree, 1, -1)
-        ]
+        # Per application: the first unscaled on the plain state, then n = d .. 2 scaled (the
+        # kernel takes the top-left (18, 18) block while no tire is lifted).
+        self._first = np.ascontiguousarray(rows)
+        self._operators = np.ascontiguousarray(
+            np.array([augmented / n for n in range(self.degree, 1, -1)])
+        )
         self._columns = np.ascontiguousarray(parts.b_columns)  # (7, 8)
         self._tire_gain_z = parts.tire_gain_z.reshape(4, 1)
         self._tire_gain_v = parts.tire_gain_v.reshape(4, 1)
@@ -124,10 +124,6 @@ class BatchFullCar:
         b = batch_size
         self.state: FloatArray = np.zeros((N_STATES, b))
         self._next: FloatArray = np.zeros((N_STATES, b))
-        self._big = np.empty((N_STATES + 8, b))
-        self._r = np.empty((N_STATES + 8, b))
-        self._w = np.empty((N_STATES + 8, b))
-        self._tmp = np.empty((N_DOF, b))
         self._damping = np.zeros((4, b))
         self._lifted = np.zeros((4, b))
         self._forcing = np.zeros((N_STATES, b))
@@ -184,29 +180,12 @@ class BatchFullCar:
         f[N_DOF + 3 :] = road
         self._propagate(any_lifted)
 
-    def _factors(self, v: FloatArray, lifted: bool) -> None:
-        """The lanes' coefficients on the factor rows of an augmented vector (22 or 18, B)."""
-        v[N_STATES : N_STATES + 4] *= self._damping
-        if lifted:
-            v[N_STATES + 4 :] *= self._lifted
-
     def _propagate(self, lifted: bool) -> None:
-        n = N_STATES + (8 if lifted else 4)
-        x, out = self.state, self._next
-        big, r, w = self._big[:n], self._r[:n], self._w[:n]
-        np.matmul(self._first[lifted], x, out=w)
-        self._factors(w, lifted)
-        w[:N_STATES] += self._forcing
-        r[:] = w
-        for ops in self._operators:
-            np.matmul(ops[lifted], r, out=big)
-            self._factors(big, lifted)
-            np.add(big, w, out=r)
-        np.matmul(self._columns[:, : n - N_STATES], r[N_STATES:], out=self._tmp)
-        np.add(x, r[:N_STATES], out=out)
-        out[N_DOF:] += self._tmp
-        self._next = x
-        self.state = out
+        taylor_action(
+            self.state, self._next, self._forcing, self._damping, self._lifted, lifted,
+            self._first, self._operators, self._columns,
+        )  # fmt: skip
+        self.state, self._next = self._next, self.state
 
     def outputs(
         self,

@@ -127,6 +127,10 @@ def _full_car(duration_s: float, batch_s: float, repeats: int) -> dict[str, obje
         scalar_cpu[strategy] = config.duration_s / cpu
     bconfig = FullCarSilConfig(duration_s=batch_s, settle_s=0.0)
     n_steps = round(batch_s / bconfig.plant_step_s)
+    # The first batch run of a process loads the compiled plant step from numba's cache (or
+    # compiles it, the first time on a machine): timed apart, as the scalar loop's cold run.
+    warm = FullCarSilConfig(duration_s=0.01, settle_s=0.0)
+    first_s, _ = _timed(lambda: run_full_car_sil_batch(warm, [FullCarScenario("skyhook")], db), 1)
     batch: dict[str, float] = {}
     batch_cpu: dict[str, float] = {}
     for size in FULL_BATCH_SIZES:
@@ -143,6 +147,7 @@ def _full_car(duration_s: float, batch_s: float, repeats: int) -> dict[str, obje
         "scalar_x_real_time_cpu": scalar_cpu,
         "batch_vehicle_steps_per_s": batch,
         "batch_vehicle_steps_per_cpu_s": batch_cpu,
+        "batch_first_run_s": first_s,
     }
 
 
@@ -223,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
         ratio = steps / quarter_b[size]
         print(f"  batch B={size:<6} {steps:.3g} vehicle-steps/s ({ratio:.2f} of the quarter "
               f"car's at that B; target {FULL_BATCH_TARGET_STEPS_PER_S:.2g})")  # fmt: skip
+    print(f"  batch first run {full['batch_first_run_s']:.2f} s (loads the compiled plant "
+          "step; the first on a machine compiles it, ~8 s)")  # fmt: skip
 
     result = {
         "machine": {

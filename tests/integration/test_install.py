@@ -111,6 +111,23 @@ def test_bench_sil_from_another_folder(installed: Path, tmp_path: Path) -> None:
     assert not (tmp_path / "bench" / "__init__.py").exists()
 
 
+def test_full_car_sweep_from_another_folder(installed: Path, tmp_path: Path) -> None:
+    """The full car's batch plant step is compiled by numba (a dependency pip resolves) at its
+    first call; its cache goes beside the installed module. Two runs: the first compiles, the
+    second loads, and both give the same table."""
+    argv = [str(installed / "bench"), "sweep", "--vehicle", "full", "--count", "2", "--modes",
+            "heave", "--strategies", "passive_soft", "--fmin", "1", "--fmax", "2", "--no-plots"]  # fmt: skip
+    first = _run([*argv, "--out", str(tmp_path / "a")], cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    second = _run([*argv, "--out", str(tmp_path / "b")], cwd=tmp_path)
+    assert second.returncode == 0, second.stderr
+    assert "heave" in first.stdout
+    tables = [(tmp_path / d / "sweep.json").read_text() for d in ("a", "b")]
+    assert tables[0] == tables[1]
+    site = next((installed.parent / "lib").glob("python3*/site-packages"))
+    assert list((site / "rt_plant" / "__pycache__").glob("full_car_batch_kernel.*.nbi"))
+
+
 def test_the_wheel_carries_the_dashboard_page(wheel: Path) -> None:
     names = set(zipfile.ZipFile(wheel).namelist())
     static = ROOT / "bench" / "rig" / "ui_static"
