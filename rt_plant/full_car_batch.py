@@ -21,8 +21,8 @@ factors into the rate rows.
 
 So a step is d products of (18, 18) (or (22, 22)) by (18 or 22, B) plus elementwise work, all
 of it shared by the lanes; :mod:`rt_plant.full_car_batch_kernel` runs it as one compiled loop
-over blocks of lanes (2.4x the numpy form's vehicle-steps per second at B = 100, 1.4x at
-B = 1000, the whole closed loop, scripts/bench_sil.py). The scalar plant evaluates the same
+over blocks of lanes (the step 2x the numpy form's speed; the whole closed loop 1.4-1.6x at
+B = 100 and 1.25-1.3x at B = 1000, scripts/bench_sil.py). The scalar plant evaluates the same
 polynomial as a matrix (Horner in X, then one product), so the two agree to rounding, not bit
 for bit (measured in tests/unit/rt_plant/test_full_car.py and
 tests/unit/rt_plant/test_full_car_batch_kernel.py). The damper maps are the scalar plant's

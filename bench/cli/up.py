@@ -191,9 +191,9 @@ def _warn_about_the_setup(args: argparse.Namespace) -> None:
 
 class _SetupWarnings:
     """:func:`_setup_warnings` in a thread from construction on, printed by :meth:`print`: the
-    preview (0.1 s for the quarter car, 0.4 s for the full car) runs while run_rig checks the
-    options and listens for a running bench (0.35 s, mostly waiting), so the nodes start that
-    much sooner. A rig refused before it starts prints none."""
+    preview (about 0.4 s for the quarter car and 1 s for the full car, imports included) runs
+    while run_rig checks the options and listens for a running bench (0.35 s, mostly waiting),
+    so the nodes start up to that much sooner. A rig refused before it starts prints none."""
 
     def __init__(self, args: argparse.Namespace) -> None:
         import threading

@@ -115,8 +115,9 @@ def test_full_car_sweep_from_another_folder(installed: Path, tmp_path: Path) -> 
     """The full car's batch plant step is compiled by numba (a dependency pip resolves) at its
     first call; its cache goes beside the installed module. Two runs: the first compiles, the
     second loads, and both give the same table."""
-    argv = [str(installed / "bench"), "sweep", "--vehicle", "full", "--count", "2", "--modes",
-            "heave", "--strategies", "passive_soft", "--fmin", "1", "--fmax", "2", "--no-plots"]  # fmt: skip
+    argv = [str(installed / "bench"), "sweep", "--vehicle", "full", "--count", "2",
+            "--modes", "heave", "--strategies", "passive_soft", "--fmin", "1", "--fmax", "2",
+            "--no-plots"]  # fmt: skip
     first = _run([*argv, "--out", str(tmp_path / "a")], cwd=tmp_path)
     assert first.returncode == 0, first.stderr
     second = _run([*argv, "--out", str(tmp_path / "b")], cwd=tmp_path)
