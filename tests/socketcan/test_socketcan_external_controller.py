@@ -3,6 +3,8 @@ vcan0 close the loop as three bench nodes do; `bench record` (.log) reads back f
 
 from __future__ import annotations
 
+import itertools
+
 import can
 import pytest
 
@@ -38,8 +40,15 @@ def test_external_controller_closes_the_loop(external_controller_run: Run) -> No
     assert {HARD, SOFT} <= set(states), set(states)
     # Under software emulation a process can stall for longer than the ECU's command timeout;
     # such a stall shows as a few FAILSAFE states. The loop must be closed all but briefly.
+    # Measured (stop 30): 0.48 % and 0.51 % in two tier runs (1448 and 984 states after
+    # start-up), once 5.05 % (990 states, a clean-clone CI run); the message says how they
+    # came, in few long episodes (guest stalls) or in many short ones.
     failsafe_share = states.count(FAILSAFE) / len(states)
-    assert failsafe_share < 0.05, f"{states.count(FAILSAFE)} FAILSAFE states after start-up"
+    runs = [len(list(g)) for state, g in itertools.groupby(states) if state == FAILSAFE]
+    assert failsafe_share < 0.05, (
+        f"{states.count(FAILSAFE)} FAILSAFE states of {len(states)} after start-up, in "
+        f"{len(runs)} episodes, the longest {max(runs)} states"
+    )
     # The commands that answered the plant's samples: those up to its last sensor frame (after
     # it the controller, still running, sends its safe command with the last echo on its own
     # deadline until the test stops it).
