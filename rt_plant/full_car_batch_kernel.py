@@ -23,13 +23,12 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from rt_plant.full_car import N_DOF, N_STATES
+
 __all__ = ["LANE_BLOCK", "taylor_action"]
 
 LANE_BLOCK = 64
 """Lanes per block: 3 x 22 x 64 float64 = 33 KiB of working vectors."""
-
-N_STATES = 14
-N_DOF = 7
 
 
 @njit(cache=True, nogil=True)

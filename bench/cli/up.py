@@ -181,14 +181,6 @@ def _setup_warnings(args: argparse.Namespace) -> list[str]:
     return [f"bench up: warning: {warning}" for warning in warnings]
 
 
-def _warn_about_the_setup(args: argparse.Namespace) -> None:
-    """:func:`_setup_warnings` on stderr."""
-    import sys
-
-    for line in _setup_warnings(args):
-        print(line, file=sys.stderr)
-
-
 class _SetupWarnings:
     """:func:`_setup_warnings` in a thread from construction on, printed by :meth:`print`: the
     preview (about 0.4 s for the quarter car and 1 s for the full car, imports included) runs

@@ -9,7 +9,7 @@ import argparse
 
 import pytest
 
-from bench.cli.up import _full_car_preview, _warn_about_the_setup
+from bench.cli.up import _full_car_preview, _SetupWarnings
 from bench.contract.dbc import FULL_CAR_DBC_PATHS
 
 LIFTING_ROAD = "sine:amp=0.05,freq=14"
@@ -52,12 +52,12 @@ def test_a_road_above_half_the_plant_rate_aliases() -> None:
 def test_a_bad_strategy_or_road_is_left_to_the_rig(
     given: dict[str, object], capsys: pytest.CaptureFixture[str]
 ) -> None:
-    _warn_about_the_setup(_args(**given))
+    _SetupWarnings(_args(**given)).print()
     assert capsys.readouterr().err == ""
 
 
 def test_the_warning_line_names_bench_up(capsys: pytest.CaptureFixture[str]) -> None:
-    _warn_about_the_setup(_args(road=LIFTING_ROAD))
+    _SetupWarnings(_args(road=LIFTING_ROAD)).print()
     lines = capsys.readouterr().err.splitlines()
     assert lines and all(line.startswith("bench up: warning: ") for line in lines)
     assert all(len(line) <= 100 for line in lines)
