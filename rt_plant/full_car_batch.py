@@ -22,8 +22,9 @@ factors into the rate rows.
 So a step is d products of (18, 18) (or (22, 22)) by (18 or 22, B) plus elementwise work, all
 of it shared by the lanes; :mod:`rt_plant.full_car_batch_kernel` runs it as one compiled loop
 over blocks of lanes (the step 2x the numpy form's speed; the whole closed loop 1.4-1.6x at
-B = 100 and 1.25-1.3x at B = 1000, scripts/bench_sil.py). The scalar plant evaluates the same
-polynomial as a matrix (Horner in X, then one product), so the two agree to rounding, not bit
+B = 100 and 1.25-1.3x at B = 1000, scripts/bench_sil.py). The scalar plant
+(:mod:`rt_plant.full_car_action`) evaluates the same action with the lanes' coefficients folded
+into the operators' rows and every sum in a fixed order, so the two agree to rounding, not bit
 for bit (measured in tests/unit/rt_plant/test_full_car.py and
 tests/unit/rt_plant/test_full_car_batch_kernel.py). The damper maps are the scalar plant's
 own, on arrays; the outputs are :func:`rt_plant.full_car.full_car_outputs`'s formulas as
@@ -43,6 +44,7 @@ from rt_plant.full_car import (
     FullCarOutputs,
     FullCarParams,
 )
+from rt_plant.full_car_action import ActionOperators
 from rt_plant.full_car_batch_kernel import taylor_action
 from rt_plant.full_car_batch_outputs import BatchOutputKernel
 from rt_plant.full_car_zoh import zoh_parts
@@ -103,17 +105,8 @@ class BatchFullCar:
         self.dampers = tuple(damper_map(c, current_resolution_a) for c in self.params.corners)
         self._constants = FullCarConstants.of(self.params)
         self.output_kernel = BatchOutputKernel(self._constants)
-        directions = np.zeros((N_STATES, 8))  # b_i and e_i on the rate rows
-        directions[N_DOF:] = parts.b_columns
-        rows = np.vstack((parts.base[0], parts.c_rows))  # (22, 14): A_0 h, c_i, t_i
-        augmented = np.hstack((rows, rows @ directions))  # (22, 22), module docstring
-        # Per application: the first unscaled on the plain state, then n = d .. 2 scaled (the
-        # kernel takes the top-left (18, 18) block while no tire is lifted).
-        self._first = np.ascontiguousarray(rows)
-        self._operators = np.ascontiguousarray(
-            np.array([augmented / n for n in range(self.degree, 1, -1)])
-        )
-        self._columns = np.ascontiguousarray(parts.b_columns)  # (7, 8)
+        ops = ActionOperators(parts)  # the kernel takes the top-left (18, 18) while in contact
+        self._first, self._operators, self._columns = ops.first, ops.operators, ops.columns
         self._tire_gain_z = parts.tire_gain_z.reshape(4, 1)
         self._tire_gain_v = parts.tire_gain_v.reshape(4, 1)
         self._lift_gain = parts.lift_gain.reshape(4, 1)

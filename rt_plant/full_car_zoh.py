@@ -13,16 +13,19 @@ from a bound (below), and the cost is kept down by the structure:
   X = A h, phi_1(X) = sum_j X^j / (j + 1)!; and X commutes with phi_1(X), so
   [Phi - I | Gamma] = phi_1(X) [X | h B] is one product after phi_1.
 
-Two evaluations, one per use:
+Three evaluations of the same polynomial:
 
-* :class:`StepMatrices` (one vehicle, the scalar plant): phi_1(X) by Horner in X (degree
-  d - 1: d - 2 products of 14 x 14), then one product with [X | h B]: 11 matrix products per
-  new tuple at d = 12, then two matrix-vector products per period of two plant steps.
-  Deterministic: the same tuple gives the same bits every time (cached, and recomputed alike).
-* :class:`rt_plant.full_car_batch.BatchFullCar` (B vehicles): the action of the same degree-12
-  Taylor polynomial on the augmented state, by Horner over the lanes, x + h phi_1(X)(A x + B u),
-  each Horner step one product with a constant (18, 14) matrix over all B lanes, the dampers
-  as a (4, B) product. No per-vehicle matrix is ever formed.
+* :class:`FullCar` (one vehicle: the plant node and the scalar SIL) steps with its *action* on
+  the state, x + h phi_1(X)(A x + B u) by Horner, d products of a constant (18, 18) operator by
+  a vector with the dampers folded into its rows, every sum in a fixed order
+  (:mod:`rt_plant.full_car_action`), so that the compiled SIL loop
+  (:mod:`bench.sim.full_car_kernels`) repeats it bit for bit;
+* :class:`rt_plant.full_car_batch.BatchFullCar` (B vehicles): the same action over the lanes,
+  each Horner step one product with the constant operator over all B lanes, the dampers as a
+  (4, B) scaling. No per-vehicle matrix is ever formed.
+* :class:`StepMatrices`: [Phi | Gamma] itself, phi_1(X) by Horner in X (d - 2 products of
+  14 x 14) then one product with [X | h B] (BLAS): what the tests hold the exactness of the
+  degree to (against scipy's expm) and the two action forms to.
 
 Degree: with X scaled by the diagonal balancing of the all-hard contact matrix, the bound of
 Al-Mohy and Higham (2009, Theorem 4.2) with alpha_4 = max(||X^4||^(1/4), ||X^5||^(1/5)) (1-norm)
@@ -54,6 +57,7 @@ from rt_plant.full_car import (
     mass_diagonal,
     suspension_vectors,
 )
+from rt_plant.full_car_action import ActionStep
 from rt_plant.model import check_step, damper_map
 
 __all__ = [
@@ -192,7 +196,8 @@ def taylor_alpha(params: FullCarParams, step_s: float) -> float:
 
 
 class StepMatrices:
-    """[Phi | Gamma] (14, 23) per (damper tuple, tire mode) for one vehicle: phi_1(X) by Horner
+    """[Phi | Gamma] (14, 23) per (damper tuple, tire mode) for one vehicle (the reference of
+    the tests, module docstring): phi_1(X) by Horner
     in X (degree d - 1, d - 2 products of 14 x 14), then one product with [X | h B]. Kept in a
     bounded cache (a passive car, or dampers resting at their ends, reuse their tuples); the
     same tuple gives the same bits whether cached or recomputed."""
@@ -253,13 +258,13 @@ class FullCar:
     """
 
     __slots__ = (
+        "_action",
         "_constants",
         "_damping",
         "_held",
         "_held_k",
         "_levels",
         "_lift",
-        "_matrices",
         "_static",
         "_tire",
         "dampers",
@@ -279,7 +284,7 @@ class FullCar:
         self.params = params or FullCarParams()
         self.step_s = step_s
         self.parts = zoh_parts(self.params, step_s)
-        self._matrices = StepMatrices(self.parts)
+        self._action = ActionStep(self.parts)
         self.dampers = tuple(damper_map(c, current_resolution_a) for c in self.params.corners)
         self._levels = [d.level_function() for d in self.dampers]
         self._damping = [d.damping_ns_per_m for d in self.dampers]
@@ -332,9 +337,7 @@ class FullCar:
     ) -> None:
         """Advance one step (see the class docstring); rebinds self.x to a new list."""
         k = self.damping_ns_per_m(currents_a)
-        m = self._matrices.matrix(k, self.lifted(z0_m, v0_mps))
-        w = np.array([*self.x, *z0_mid_m, *v0_mid_mps, 1.0])
-        self.x = np.dot(m, w).tolist()
+        self.x = self._action(self.x, k, self.lifted(z0_m, v0_mps), z0_mid_m, v0_mid_mps)
 
     def outputs(self, currents_a: list[float], z0_m: list[float], v0_mps: list[float]) -> Any:
         """:class:`rt_plant.full_car.FullCarOutputs` now, for valve currents (A) and the road

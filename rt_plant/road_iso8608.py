@@ -77,10 +77,7 @@ class Iso8608Road(RoadBase):
     grid_step_m: float = 0.01
     _n_points: int = field(init=False, repr=False, compare=False)
     _inv_dx: float = field(init=False, repr=False, compare=False)
-    _z: list[float] = field(init=False, repr=False, compare=False)
-    _dz_step: list[float] = field(init=False, repr=False, compare=False)
-    _slope: list[float] = field(init=False, repr=False, compare=False)
-    _slope_step: list[float] = field(init=False, repr=False, compare=False)
+    _lists: tuple[list[float], ...] | None = field(init=False, repr=False, compare=False)
     _z_arr: FloatArray = field(init=False, repr=False, compare=False)
     _dz_step_arr: FloatArray = field(init=False, repr=False, compare=False)
     _slope_arr: FloatArray = field(init=False, repr=False, compare=False)
@@ -118,10 +115,18 @@ class Iso8608Road(RoadBase):
         object.__setattr__(self, "_dz_step_arr", dz_step)
         object.__setattr__(self, "_slope_arr", slope)
         object.__setattr__(self, "_slope_step_arr", slope_step)
-        object.__setattr__(self, "_z", z.tolist())
-        object.__setattr__(self, "_dz_step", dz_step.tolist())
-        object.__setattr__(self, "_slope", slope.tolist())
-        object.__setattr__(self, "_slope_step", slope_step.tolist())
+        object.__setattr__(self, "_lists", None)  # made at the first scalar sample
+
+    def _scalar_tables(self) -> tuple[list[float], ...]:
+        """The grid as lists of floats for :meth:`sample` (indexing a list is faster than an
+        array in a scalar loop), made once, when first needed: the vectorized path never
+        needs them."""
+        lists = self._lists
+        if lists is None:
+            arrays = (self._z_arr, self._dz_step_arr, self._slope_arr, self._slope_step_arr)
+            lists = tuple(a.tolist() for a in arrays)
+            object.__setattr__(self, "_lists", lists)
+        return lists
 
     def harmonics(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Spatial frequencies n_k (cycle/m), amplitudes a_k (m) and phases phi_k (rad)."""
@@ -162,8 +167,9 @@ class Iso8608Road(RoadBase):
         i = int(u)
         frac = u - i
         i %= self._n_points
-        z = self._z[i] + frac * self._dz_step[i]
-        dz = v * (self._slope[i] + frac * self._slope_step[i])
+        z_grid, dz_step, slope, slope_step = self._lists or self._scalar_tables()
+        z = z_grid[i] + frac * dz_step[i]
+        dz = v * (slope[i] + frac * slope_step[i])
         if t_s >= self.fade_in_s:
             return z, dz
         g, dg = fade_weight(t_s, self.fade_in_s)
