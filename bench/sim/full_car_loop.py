@@ -25,6 +25,7 @@ from functools import partial
 
 import numpy as np
 import numpy.typing as npt
+from numpy._core._multiarray_umath import __cpu_features__ as _cpu_features
 
 from bench.contract.dbc import BenchDatabase, load_database
 from bench.contract.errors import ConfigError
@@ -37,6 +38,7 @@ from bench.sim.events import (
     SilFault,
     Timeline,
 )
+from bench.sim.full_car_compiled import compiled_loop_applies, run_compiled
 from bench.sim.full_car_config import (
     FullCarSilConfig,
     check_strategy,
@@ -59,9 +61,10 @@ from rt_plant.full_car_zoh import FullCar
 from rt_plant.road_wheels import WheelRoads, make_wheel_roads
 from rt_plant.sensors import sensor_profile
 
-__all__ = ["FullCarSilResult", "run_full_car_sil", "wheel_road_grid"]
+__all__ = ["FullCarSilResult", "run_full_car_sil", "wheel_road_arrays", "wheel_road_grid"]
 
 FloatArray = npt.NDArray[np.float64]
+_NUMPY_TRIG_IS_LIBM = not _cpu_features.get("AVX512_SKX", False)
 
 
 @dataclass
@@ -119,6 +122,20 @@ def wheel_road_grid(
     return z, v
 
 
+def wheel_road_arrays(roads: WheelRoads, schedule: Schedule) -> tuple[FloatArray, FloatArray]:
+    """:func:`wheel_road_grid` without changes as arrays (2 n_steps, 4), from the vectorized
+    ``WheelRoads.samples`` where numpy's float64 sin, cos and exp are the C library's (as the
+    scalar ``sample`` calls them through ``math``): numpy dispatches them to its own SIMD
+    kernels only on AVX512_SKX processors, where the scalar samples are taken instead.
+    Equal bit for bit (tests/unit/sim/test_full_car_compiled.py, every road kind)."""
+    if _NUMPY_TRIG_IS_LIBM:
+        t = np.asarray(np.arange(2 * schedule.n_steps) * schedule.half_step_s, np.float64)
+        z, v = roads.samples(t)
+        return np.ascontiguousarray(z.T), np.ascontiguousarray(v.T)
+    z_lists, v_lists = wheel_road_grid(roads, schedule)
+    return np.array(z_lists), np.array(v_lists)
+
+
 def run_full_car_sil(
     config: FullCarSilConfig,
     strategy: str | tuple[str, ...],
@@ -127,6 +144,7 @@ def run_full_car_sil(
     *,
     weighting: FloatArray | None = None,
     events: Sequence[SilEvent] = (),
+    compiled: bool = True,
 ) -> FullCarSilResult:
     """Run one strategy (or four, FL, FR, RL, RR) through the full car's closed loop.
 
@@ -134,7 +152,10 @@ def run_full_car_sil(
     (ISO 2631 Wk: ``bench.analysis.iso2631.wk_sos(1 / config.plant_step_s)``). ``events``:
     strategy and parameter changes and faults on the sensor frames and DAMPER_CMD4 at given
     times (module docstring); they also record the strategy and each channel's DamperState
-    per step in the result.
+    per step in the result. ``compiled``: a run without events and without the ideal-state
+    mode runs the compiled lockstep (:mod:`bench.sim.full_car_kernels`, bit for bit this
+    loop's results, measured by tests/unit/sim/test_full_car_compiled.py); False runs the
+    Python loop, which runs every other case.
     """
     check_strategy(strategy)
     for e in events:
@@ -151,7 +172,6 @@ def run_full_car_sil(
         check_full_car_faults(db, faults)
     timeline = Timeline(events, schedule)
     roads = roads or make_wheel_roads(config.road, config.vehicle.wheelbase_m)
-    z_grid, v_grid = wheel_road_grid(roads, schedule, timeline.road_changes())
 
     plant = FullCar(config.vehicle, schedule.step_s)
     q = full_car_quantizers(db)
@@ -167,16 +187,24 @@ def run_full_car_sil(
     q_current = [x.function() for x in q.currents] if config.quantize else None
     trace = _Trace(timeline, ctrl, ecu) if events else None
     link = FullCarLink(db, schedule.sensor_period_s, config.quantize) if trace else None
-    states, currents = _loop(
-        schedule, z_grid, v_grid, plant, sensors, ctrl, ecu, q_duty, q_current, config.ideal_state,
-        trace, link,
-    )  # fmt: skip
+    if compiled and not events and not config.ideal_state and compiled_loop_applies(ctrl):
+        z_grid, v_grid = wheel_road_arrays(roads, schedule)
+        xs, currents = run_compiled(
+            schedule, z_grid, v_grid, plant, sensors, ctrl, ecu, q if config.quantize else None
+        )
+    else:
+        z_lists, v_lists = wheel_road_grid(roads, schedule, timeline.road_changes())
+        state_list, current_list = _loop(
+            schedule, z_lists, v_lists, plant, sensors, ctrl, ecu, q_duty, q_current,
+            config.ideal_state, trace, link,
+        )  # fmt: skip
+        xs = np.array(state_list).reshape(-1, N_STATES)
+        currents, z_grid, v_grid = np.array(current_list), np.array(z_lists), np.array(v_lists)
 
     div = schedule.div
-    current_a = np.repeat(np.array(currents).T, div, axis=1)
-    xs = np.array(states).reshape(-1, N_STATES)
-    z0 = np.array(z_grid[0::2]).T
-    v0 = np.array(v_grid[0::2]).T
+    current_a = np.repeat(currents.T, div, axis=1)
+    z0 = z_grid[0::2].T
+    v0 = v_grid[0::2].T
     out = series_outputs(plant, xs, current_a, z0, v0)
     time_s = schedule.step_times_s()
     body = np.array(out.body_accel)
