@@ -129,6 +129,27 @@ def test_full_car_sweep_from_another_folder(installed: Path, tmp_path: Path) -> 
     assert list((site / "rt_plant" / "__pycache__").glob("full_car_batch_kernel.*.nbi"))
 
 
+def test_full_car_sil_from_another_folder(installed: Path, tmp_path: Path) -> None:
+    """The full car's scalar SIL runs as a numba-compiled loop, compiled at its first run and
+    cached beside the installed module: two runs print the same table (and the first one's
+    wall time includes the compilation, some 9 s)."""
+    argv = [str(installed / "bench"), "sil", "--vehicle", "full", "--duration", "2",
+            "--settle", "0.5", "--strategies", "skyhook_modal", "--no-plots",
+            "--out", str(tmp_path / "out")]  # fmt: skip
+    first = _run(argv, cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    second = _run(argv, cwd=tmp_path)
+    assert second.returncode == 0, second.stderr
+    assert "skyhook_modal" in first.stdout
+
+    def table(out: str) -> list[str]:  # without the line of wall-clock time
+        return [line for line in out.splitlines() if " wall" not in line]
+
+    assert table(first.stdout) == table(second.stdout)
+    site = next((installed.parent / "lib").glob("python3*/site-packages"))
+    assert list((site / "bench" / "sim" / "__pycache__").glob("full_car_kernels.*.nbi"))
+
+
 def test_the_wheel_carries_the_dashboard_page(wheel: Path) -> None:
     names = set(zipfile.ZipFile(wheel).namelist())
     static = ROOT / "bench" / "rig" / "ui_static"
