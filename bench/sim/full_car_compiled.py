@@ -10,6 +10,8 @@ ideal-state mode (the Python loop runs those, see :func:`compiled_loop_applies`)
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import numpy.typing as npt
 
@@ -23,16 +25,24 @@ from rt_plant.full_car_sensors import BODY_SENSOR_CORNERS, LOAD_CHANNELS, FullCa
 from rt_plant.full_car_zoh import FullCar
 from rt_plant.sensors import NoiseStream, noise_terms
 
-__all__ = ["compiled_loop_applies", "run_compiled"]
+__all__ = [
+    "compiled_loop_applies",
+    "controller_arrays",
+    "ecu_arrays",
+    "plant_arrays",
+    "quantizer_rows",
+    "run_compiled",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
 
-def _quantizer_rows(quantizers: tuple[Quantizer, ...]) -> FloatArray:
+def quantizer_rows(quantizers: tuple[Quantizer, ...]) -> FloatArray:
+    """(scale, offset, minimum, maximum) per quantizer."""
     return np.array([[q.scale, q.offset, q.minimum, q.maximum] for q in quantizers])
 
 
-def _controller_arrays(
+def controller_arrays(
     ctrl: FullCarController,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, float]:
     """corner_k (4, N_CORNER_K), schedules (4, e, 2), modal_k (3, 4), corner_m, modal_t,
@@ -76,7 +86,7 @@ def _controller_arrays(
     )
 
 
-def _ecu_arrays(ecu: FourChannelEcu) -> tuple[FloatArray, FloatArray]:
+def ecu_arrays(ecu: FourChannelEcu) -> tuple[FloatArray, FloatArray]:
     """ecu_k (4, N_ECU_K) and each channel's delay-line length."""
     from bench.sim import full_car_kernels as kk
 
@@ -93,6 +103,22 @@ def _ecu_arrays(ecu: FourChannelEcu) -> tuple[FloatArray, FloatArray]:
         r[kk.E_RECOVER] = c._recover
         lengths[i] = p.dead_time_ticks + 1
     return rows, lengths
+
+
+def plant_arrays(plant: FullCar) -> tuple[Any, ...]:
+    """The plant's constants (FullCarConstants), action operators (first, operators, columns:
+    rt_plant.full_car_action.ActionOperators), tire gains (gain_z, gain_v, lift_gain), damper
+    tables (4, levels), resolutions and top levels."""
+    ops = plant._action.ops
+    dampers = plant.dampers
+    tables = np.zeros((4, max(d.top_level for d in dampers) + 1))
+    for i, d in enumerate(dampers):
+        tables[i, : d.top_level + 1] = d.damping_array
+    resolution = np.array([d.resolution_a for d in dampers])
+    top = np.array([d.top_level for d in dampers], dtype=np.int64)
+    gains = (ops.tire_gain_z, ops.tire_gain_v, ops.lift_gain)
+    operators = (ops.first, ops.operators, ops.columns)
+    return plant._constants, operators, gains, tables, resolution, top
 
 
 def compiled_loop_applies(ctrl: FullCarController) -> bool:
@@ -117,29 +143,23 @@ def run_compiled(
     from bench.sim.full_car_kernels import run_periods
 
     n_periods = schedule.n_periods
-    ops = plant._action.ops
-    dampers = plant.dampers
-    tables = np.zeros((4, max(d.top_level for d in dampers) + 1))
-    for i, d in enumerate(dampers):
-        tables[i, : d.top_level + 1] = d.damping_array
-    resolution = np.array([d.resolution_a for d in dampers])
-    top = np.array([d.top_level for d in dampers], dtype=np.int64)
+    constants, operators, gains, tables, resolution, top = plant_arrays(plant)
     normals = NoiseStream(bank.seed).draw(n_periods, out=np.empty((n_periods, 15)))
     noise = np.ascontiguousarray(noise_terms(bank._bias, bank._std, normals))
-    corner_k, schedules, modal_k, corner_m, modal_t, weights, deadband = _controller_arrays(ctrl)
-    ecu_k, delay_len = _ecu_arrays(ecu)
+    corner_k, schedules, modal_k, corner_m, modal_t, weights, deadband = controller_arrays(ctrl)
+    ecu_k, delay_len = ecu_arrays(ecu)
     quantize = quantizers is not None
     empty = np.zeros((1, 4))
-    q_sensor = _quantizer_rows(quantizers.sensors) if quantizers else empty
-    q_duty = _quantizer_rows(quantizers.duties) if quantizers else empty
-    q_current = _quantizer_rows(quantizers.currents) if quantizers else empty
+    q_sensor = quantizer_rows(quantizers.sensors) if quantizers else empty
+    q_duty = quantizer_rows(quantizers.duties) if quantizers else empty
+    q_current = quantizer_rows(quantizers.currents) if quantizers else empty
     states = np.empty((schedule.n_steps, N_STATES))
     currents = np.empty((n_periods, 4))
     run_periods(
         n_periods, schedule.div, schedule.ecu_div,
         np.ascontiguousarray(z_grid), np.ascontiguousarray(v_grid),
-        plant._constants, ops.first, ops.operators, ops.columns, ops.tire_gain_z,
-        ops.tire_gain_v, ops.lift_gain, tables, resolution, top,
+        constants, operators[0], operators[1], operators[2], gains[0], gains[1], gains[2],
+        tables, resolution, top,
         np.array(bank._a), np.array(bank._b), noise, LOAD_CHANNELS.start, LOAD_CHANNELS.stop,
         np.array(BODY_SENSOR_CORNERS, dtype=np.int64),
         corner_m, modal_t, weights, deadband, corner_k, schedules, modal_k,

@@ -5,13 +5,15 @@ period by period, bit for bit what the Python objects compute.
 Bit for bit because the loop runs the same arithmetic in the same order:
 
 * the nodes' own plain functions are compiled as they are (``register_jitable``: the laws of
-  :mod:`controller.strategies`, :func:`rt_plant.full_car.full_car_outputs`,
-  :func:`rt_plant.sensors.lowpass_step`, :func:`ecu_sim.driver.lag_step` and
-  :func:`ecu_sim.driver.silent_tick`); numba keeps IEEE double arithmetic (no fast-math, so
-  no fused multiply-add and no reassociation), ``round`` rounds half to even as Python's;
+  :mod:`controller.strategies`, :func:`rt_plant.sensors.lowpass_step`,
+  :func:`ecu_sim.driver.lag_step` and :func:`ecu_sim.driver.silent_tick`); numba keeps IEEE
+  double arithmetic (no fast-math, so no fused multiply-add and no reassociation), ``round``
+  rounds half to even as Python's;
 * what lives in methods (the estimators' updates, ControllerCore.step, EcuDriver's tick, the
-  sensor bank's measure, the fixed-order action step of :mod:`rt_plant.full_car_action`) is
-  written here once more, statement for statement, and held to the Python objects by
+  sensor bank's measure, the fixed-order action step of :mod:`rt_plant.full_car_action`) and
+  :func:`rt_plant.full_car.full_car_outputs` (whose seven lists numba would allocate on the
+  heap: 1.1 us a call, measured) are written here once more,
+  statement for statement, and held to the Python objects by
   tests/unit/sim/test_full_car_compiled.py over every strategy, with and without
   quantization, on roads that lift tires off.
 
@@ -21,6 +23,7 @@ below (:mod:`bench.sim.full_car_compiled` fills them from the Python objects).
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
@@ -29,11 +32,10 @@ from numba.extending import register_jitable
 
 import controller.strategies as law
 import ecu_sim.driver as ecu_driver
-import rt_plant.full_car as full_car
 import rt_plant.sensors as sensors
 from rt_plant.full_car import N_DOF, N_STATES
 
-__all__ = ["run_periods"]
+__all__ = ["loop_is_cached", "run_periods"]
 
 for _function in (
     law.select,
@@ -53,8 +55,6 @@ for _function in (
     law.safety_exceeded,
     law.hold_remaining,
     law.switching_law_id,
-    full_car.point_acceleration,
-    full_car.full_car_outputs,
     sensors.lowpass_step,
     ecu_driver.lag_step,
     ecu_driver.silent_tick,
@@ -265,6 +265,165 @@ def _damping(tables: Any, resolution: Any, top: Any, current: Any, k_out: Any) -
         k_out[i] = tables[i, level]
 
 
+# The outputs as one array (slots below), filled in place: full_car_outputs without its lists
+# (numba allocates each list on the heap: 1.1 us per call with its seven).
+O_BODY, O_WHEEL, O_LOAD, O_TRAVEL, O_REL, O_LIFTED, O_CORNER, N_OUT = 0, 3, 7, 11, 15, 19, 23, 27
+
+
+@njit(cache=True)
+def outputs_into(c: Any, x: Any, damping: Any, z0: Any, v0: Any, o: Any) -> None:
+    """rt_plant.full_car.full_car_outputs into ``o`` (N_OUT,), statement for statement."""
+    z, theta, phi = x[0], x[1], x[2]
+    vz, vtheta, vphi = x[N_DOF], x[N_DOF + 1], x[N_DOF + 2]
+    for i in range(4):
+        s = theta * -c.x_m[i]
+        s += z
+        s += phi * c.y_m[i]
+        s -= x[3 + i]
+        v = vtheta * -c.x_m[i]
+        v += vz
+        v += vphi * c.y_m[i]
+        v -= x[N_DOF + 3 + i]
+        f = damping[i] * v
+        f += c.body_spring_n_per_m[i] * s
+        o[O_TRAVEL + i] = s
+        o[O_REL + i] = v
+        o[O_CORNER + i] = f  # the force, until the corner accelerations below
+    for axle in range(2):
+        left, right = 2 * axle, 2 * axle + 1
+        rate = c.anti_roll_n_per_m[axle]
+        if rate:
+            bar = o[O_TRAVEL + left] - o[O_TRAVEL + right]
+            bar *= rate
+            o[O_CORNER + left] = o[O_CORNER + left] + bar
+            o[O_CORNER + right] = o[O_CORNER + right] - bar
+    f0, f1, f2, f3 = o[O_CORNER], o[O_CORNER + 1], o[O_CORNER + 2], o[O_CORNER + 3]
+    heave = f0 + f1
+    heave += f2
+    heave += f3
+    heave /= -c.mass_kg
+    pitch = f0 * c.x_m[0]
+    pitch += f1 * c.x_m[1]
+    pitch += f2 * c.x_m[2]
+    pitch += f3 * c.x_m[3]
+    pitch /= c.pitch_inertia_kg_m2
+    roll = f0 * c.y_m[0]
+    roll += f1 * c.y_m[1]
+    roll += f2 * c.y_m[2]
+    roll += f3 * c.y_m[3]
+    roll /= -c.roll_inertia_kg_m2
+    o[O_BODY], o[O_BODY + 1], o[O_BODY + 2] = heave, pitch, roll
+    for i in range(4):
+        contact = z0[i] - x[3 + i]
+        contact *= c.tire_stiffness_n_per_m[i]
+        contact += c.static_wheel_load_n[i]
+        damping_n = v0[i] - x[N_DOF + 3 + i]
+        damping_n *= c.tire_damping_ns_per_m[i]
+        contact += damping_n
+        off = contact < 0.0
+        contact -= contact * off
+        acc = o[O_CORNER + i] + contact
+        acc -= c.static_wheel_load_n[i]
+        acc /= c.wheel_mass_kg[i]
+        o[O_LOAD + i] = contact
+        o[O_WHEEL + i] = acc
+        o[O_LIFTED + i] = 1.0 if off else 0.0
+    for i in range(4):  # rt_plant.full_car.point_acceleration
+        a = pitch * -c.x_m[i]
+        a += heave
+        a += roll * c.y_m[i]
+        o[O_CORNER + i] = a
+
+
+@njit(cache=True)
+def control_period(
+    first: bool, x: Any, k_b: Any, z_row: Any, v_row: Any, constants: Any,
+    sensor_a: Any, sensor_b: Any, noise_row: Any, load_lo: int, load_hi: int,
+    body_corners: Any, corner_m: Any, modal_t: Any, weights: Any, modal_deadband: float,
+    corner_k: Any, schedules: Any, modal_k: Any, ecu_k: Any, delay_len: Any, ecu_div: int,
+    quantize: bool, q_sensor: Any, q_duty: Any, q_current: Any,
+    y: Any, corner_s: Any, modal_s: Any, ecu_s: Any, delays: Any, current: Any,
+    true: Any, measured: Any, duties: Any, o: Any,
+) -> None:  # fmt: skip
+    """One sensor period of one car up to the plant: the outputs now (with the dampers k_b in
+    force), the sensors, the controller, the ECU's ticks and the quantizers; ``current`` (4,)
+    becomes the period's currents. The rest of the arguments: run_periods's."""
+    outputs_into(constants, x, k_b, z_row, v_row, o)
+    for i in range(3):
+        true[i] = o[O_CORNER + body_corners[i]]
+    for i in range(4):
+        true[3 + i] = o[O_WHEEL + i]
+        true[7 + i] = o[O_TRAVEL + i]
+        true[11 + i] = o[O_LOAD + i]
+    # rt_plant.full_car_sensors.FullCarSensorBank.measure
+    if first:
+        for i in range(15):
+            y[i] = true[i]
+    else:
+        for i in range(15):
+            y[i] = sensors.lowpass_step(sensor_a[i], sensor_b[i], y[i], true[i])
+    for i in range(15):
+        measured[i] = y[i] + noise_row[i]
+    for i in range(load_lo, load_hi):
+        if measured[i] < 0.0:
+            measured[i] = 0.0
+    if quantize:
+        for i in range(15):
+            measured[i] = _quantize(q_sensor, i, measured[i])
+    # controller.full_car.FullCarController.step
+    a0, a1, a2 = measured[0], measured[1], measured[2]
+    for i in range(4):
+        acc = corner_m[i, 0] * a0
+        acc += corner_m[i, 1] * a1
+        acc += corner_m[i, 2] * a2
+        duties[i] = _core_step(
+            corner_k[i], corner_s[i], schedules[i], acc, measured[11 + i], measured[7 + i]
+        )
+    v0 = _body_velocity(modal_s[0], 0, 1, modal_k[0, 0], modal_k[0, 1], modal_k[0, 2],
+                        modal_k[0, 3], a0)  # fmt: skip
+    v1 = _body_velocity(modal_s[1], 0, 1, modal_k[1, 0], modal_k[1, 1], modal_k[1, 2],
+                        modal_k[1, 3], a1)  # fmt: skip
+    v2 = _body_velocity(modal_s[2], 0, 1, modal_k[2, 0], modal_k[2, 1], modal_k[2, 2],
+                        modal_k[2, 3], a2)  # fmt: skip
+    m0 = modal_t[0, 0] * v0
+    m0 += modal_t[0, 1] * v1
+    m0 += modal_t[0, 2] * v2
+    m1 = modal_t[1, 0] * v0
+    m1 += modal_t[1, 1] * v1
+    m1 += modal_t[1, 2] * v2
+    m2 = modal_t[2, 0] * v0
+    m2 += modal_t[2, 1] * v1
+    m2 += modal_t[2, 2] * v2
+    for i in range(4):
+        if corner_k[i, C_MODAL] != 0.0:
+            v_sky = weights[i, 0] * m0
+            v_sky += weights[i, 1] * m1
+            v_sky += weights[i, 2] * m2
+            duties[i] = law.skyhook(v_sky, corner_s[i, S_V_REL], modal_deadband)
+    if quantize:
+        for i in range(4):
+            duties[i] = _quantize(q_duty, i, duties[i])
+    # ecu_sim.four_channel.FourChannelEcu: this period's command, then the silent ticks
+    for i in range(4):
+        current[i] = _ecu_tick(ecu_k[i], ecu_s[i], delays[i, : int(delay_len[i])], duties[i],
+                               True)  # fmt: skip
+    if quantize:
+        for i in range(4):
+            current[i] = _quantize(q_current, i, current[i])
+    for _ in range(ecu_div - 1):
+        for i in range(4):
+            _ecu_tick(ecu_k[i], ecu_s[i], delays[i, : int(delay_len[i])], 0.0, False)
+
+
+@njit(cache=True, inline="always")
+def _tire_lifted(constants: Any, x: Any, z: Any, v: Any, i: int) -> bool:
+    """rt_plant.full_car_zoh.FullCar.lifted for corner i: its tire force would be < 0."""
+    tire = constants.static_wheel_load_n[i]
+    tire += constants.tire_stiffness_n_per_m[i] * (z[i] - x[3 + i])
+    tire += constants.tire_damping_ns_per_m[i] * (v[i] - x[N_DOF + 3 + i])
+    return tire < 0.0
+
+
 @njit(cache=True)
 def run_periods(
     n_periods: int, div: int, ecu_div: int,
@@ -280,10 +439,11 @@ def run_periods(
 ) -> None:  # fmt: skip
     """The lockstep of :func:`bench.sim.full_car_loop._loop` without events: ``states`` (n, 14)
     the plant state at every step start, ``currents`` (n_periods, 4) each period's currents.
-    ``constants``: rt_plant.full_car.FullCarConstants; ``noise`` (n_periods, 15) the sensor
-    bank's noise terms; ``corner_k`` (4, N_CORNER_K) and ``modal_k`` (3, 4) (b0, b2, a1, a2)
-    of the modal body estimators; ``schedules`` (4, e, 2) the switching schedules (start
-    sample, law id; e may be 0); ``ecu_k`` (4, N_ECU_K)."""
+    ``constants``: rt_plant.full_car.FullCarConstants; ``first``, ``operators``, ``columns``:
+    rt_plant.full_car_action.ActionOperators'; ``noise`` (n_periods, 15) the sensor bank's
+    noise terms; ``corner_k`` (4, N_CORNER_K) and ``modal_k`` (3, 4) (b0, b2, a1, a2) of the
+    modal body estimators; ``schedules`` (4, e, 2) the switching schedules (start sample, law
+    id; e may be 0); ``ecu_k`` (4, N_ECU_K)."""
     x: Any = np.zeros(N_STATES)
     nxt: Any = np.zeros(N_STATES)
     w = np.empty(N_STATES + 8)
@@ -296,84 +456,24 @@ def run_periods(
     y = np.zeros(15)
     measured = np.zeros(15)
     duties = np.zeros(4)
+    true = np.zeros(15)
+    o = np.zeros(N_OUT)
     corner_s = np.zeros((4, N_CORNER_S))
     modal_s = np.zeros((3, 2))
     ecu_s = np.zeros((4, N_ECU_S))
     ecu_s[:, Q_FAILSAFE] = 1.0
-    max_len = 1
-    for c in range(4):
-        max_len = max(max_len, int(delay_len[c]))
-    delays = np.zeros((4, max_len))
-    true = np.zeros(15)
+    delays = np.zeros((4, max(1, int(delay_len.max()))))
     step = 0
     for period in range(n_periods):
         g = 2 * step
         _damping(tables, resolution, top, current, k_b)
-        out = full_car.full_car_outputs(constants, x[:N_DOF], x[N_DOF:], k_b, z_grid[g], v_grid[g])
-        for i in range(3):
-            true[i] = out.corner_accel[body_corners[i]]
-        for i in range(4):
-            true[3 + i] = out.wheel_accel[i]
-            true[7 + i] = out.spring_travel[i]
-            true[11 + i] = out.wheel_load[i]
-        # rt_plant.full_car_sensors.FullCarSensorBank.measure
-        if period == 0:
-            for i in range(15):
-                y[i] = true[i]
-        else:
-            for i in range(15):
-                y[i] = sensors.lowpass_step(sensor_a[i], sensor_b[i], y[i], true[i])
-        for i in range(15):
-            measured[i] = y[i] + noise[period, i]
-        for i in range(load_lo, load_hi):
-            if measured[i] < 0.0:
-                measured[i] = 0.0
-        if quantize:
-            for i in range(15):
-                measured[i] = _quantize(q_sensor, i, measured[i])
-        # controller.full_car.FullCarController.step
-        a0, a1, a2 = measured[0], measured[1], measured[2]
-        for i in range(4):
-            acc = corner_m[i, 0] * a0
-            acc += corner_m[i, 1] * a1
-            acc += corner_m[i, 2] * a2
-            duties[i] = _core_step(
-                corner_k[i], corner_s[i], schedules[i], acc, measured[11 + i], measured[7 + i]
-            )
-        v0 = _body_velocity(modal_s[0], 0, 1, modal_k[0, 0], modal_k[0, 1], modal_k[0, 2],
-                            modal_k[0, 3], a0)  # fmt: skip
-        v1 = _body_velocity(modal_s[1], 0, 1, modal_k[1, 0], modal_k[1, 1], modal_k[1, 2],
-                            modal_k[1, 3], a1)  # fmt: skip
-        v2 = _body_velocity(modal_s[2], 0, 1, modal_k[2, 0], modal_k[2, 1], modal_k[2, 2],
-                            modal_k[2, 3], a2)  # fmt: skip
-        m0 = modal_t[0, 0] * v0
-        m0 += modal_t[0, 1] * v1
-        m0 += modal_t[0, 2] * v2
-        m1 = modal_t[1, 0] * v0
-        m1 += modal_t[1, 1] * v1
-        m1 += modal_t[1, 2] * v2
-        m2 = modal_t[2, 0] * v0
-        m2 += modal_t[2, 1] * v1
-        m2 += modal_t[2, 2] * v2
-        for i in range(4):
-            if corner_k[i, C_MODAL] != 0.0:
-                v_sky = weights[i, 0] * m0
-                v_sky += weights[i, 1] * m1
-                v_sky += weights[i, 2] * m2
-                duties[i] = law.skyhook(v_sky, corner_s[i, S_V_REL], modal_deadband)
-        if quantize:
-            for i in range(4):
-                duties[i] = _quantize(q_duty, i, duties[i])
-        # ecu_sim.four_channel.FourChannelEcu: this period's command, then the silent ticks
-        for i in range(4):
-            current[i] = _ecu_tick(ecu_k[i], ecu_s[i], delays[i, : int(delay_len[i])],
-                                   duties[i], True)  # fmt: skip
-        if quantize:
-            for i in range(4):
-                current[i] = _quantize(q_current, i, current[i])
-        for _ in range(ecu_div - 1):
-            for i in range(4):
-                _ecu_tick(ecu_k[i], ecu_s[i], delays[i, : int(delay_len[i])], 0.0, False)
+        control_period(
+            period == 0, x, k_b, z_grid[g], v_grid[g], constants, sensor_a, sensor_b,
+            noise[period], load_lo, load_hi, body_corners, corner_m, modal_t, weights,
+            modal_deadband, corner_k, schedules, modal_k, ecu_k, delay_len, ecu_div, quantize,
+            q_sensor, q_duty, q_current, y, corner_s, modal_s, ecu_s, delays, current, true,
+            measured, duties, o,
+        )  # fmt: skip
         for i in range(4):
             currents[period, i] = current[i]
         _damping(tables, resolution, top, current, k_b)
@@ -385,10 +485,7 @@ def run_periods(
             g = 2 * step
             any_lifted = False
             for i in range(4):
-                tire = constants.static_wheel_load_n[i]
-                tire += constants.tire_stiffness_n_per_m[i] * (z_grid[g, i] - x[3 + i])
-                tire += constants.tire_damping_ns_per_m[i] * (v_grid[g, i] - x[N_DOF + 3 + i])
-                lifted[i] = tire < 0.0
+                lifted[i] = _tire_lifted(constants, x, z_grid[g], v_grid[g], i)
                 any_lifted |= lifted[i]
                 scales[N_STATES + 4 + i] = 1.0 if lifted[i] else 0.0
             _action_step(
@@ -397,3 +494,11 @@ def run_periods(
             )  # fmt: skip
             x, nxt = nxt, x
             step += 1
+
+
+def loop_is_cached() -> bool:
+    """Whether numba's cache holds the compiled loop (its index file is there); if not, the
+    next run compiles it first (about 9 s, once per machine and numba version)."""
+    cache_file = getattr(getattr(run_periods, "_cache", None), "_cache_file", None)
+    index = getattr(cache_file, "_index_path", None)  # numba's own, not a public API
+    return isinstance(index, str) and os.path.exists(index)
