@@ -218,6 +218,15 @@ def run_full_car(args: argparse.Namespace) -> int:
     db = load_database(args.dbc, vehicle="full")
     roads = make_wheel_roads(road_spec, config.vehicle.wheelbase_m)
     weighting = wk_sos(1.0 / config.plant_step_s)
+    if not args.ideal_state:
+        from bench.sim.full_car_kernels import loop_is_cached
+
+        if not loop_is_cached():
+            print(
+                "bench sil: compiling the full car's loop for this machine (once, about 10 s; "
+                "numba keeps it in its cache)",
+                file=sys.stderr,
+            )
     results = []
     wall_s = 0.0
     for strategy in strategies:

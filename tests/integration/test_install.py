@@ -131,8 +131,8 @@ def test_full_car_sweep_from_another_folder(installed: Path, tmp_path: Path) -> 
 
 def test_full_car_sil_from_another_folder(installed: Path, tmp_path: Path) -> None:
     """The full car's scalar SIL runs as a numba-compiled loop, compiled at its first run and
-    cached beside the installed module: two runs print the same table (and the first one's
-    wall time includes the compilation, some 9 s)."""
+    cached beside the installed module: the first run says it compiles, then both print the
+    same table (the first one's wall time includes the compilation, some 9 s)."""
     argv = [str(installed / "bench"), "sil", "--vehicle", "full", "--duration", "2",
             "--settle", "0.5", "--strategies", "skyhook_modal", "--no-plots",
             "--out", str(tmp_path / "out")]  # fmt: skip
@@ -141,6 +141,8 @@ def test_full_car_sil_from_another_folder(installed: Path, tmp_path: Path) -> No
     second = _run(argv, cwd=tmp_path)
     assert second.returncode == 0, second.stderr
     assert "skyhook_modal" in first.stdout
+    assert "compiling the full car's loop" in first.stderr  # said, as it takes seconds
+    assert "compiling" not in second.stderr
 
     def table(out: str) -> list[str]:  # without the line of wall-clock time
         return [line for line in out.splitlines() if " wall" not in line]
