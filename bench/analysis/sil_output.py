@@ -22,7 +22,7 @@ if TYPE_CHECKING:  # the quarter car's bench sil does not import the full car
 METRIC_COLUMNS = (
     ("body_accel_rms_mps2", "a_B rms m/s2", "{:.4f}"),
     ("wheel_load_std_n", "F_z std N", "{:.1f}"),
-    ("wheel_load_std_rel", "std/static", "{:.4f}"),
+    ("wheel_load_std_rel", "F_z std rel", "{:.4f}"),
     ("wheel_load_min_n", "F_z min N", "{:.1f}"),
     ("liftoff_share", "lift-off", "{:.2%}"),
     ("spring_travel_rms_m", "travel rms mm", "{:.2f}"),
@@ -32,15 +32,29 @@ METRIC_COLUMNS = (
 _MM = {"spring_travel_rms_m", "spring_travel_peak_m"}
 
 
+CELL = 10
+"""Characters per column: the widest table (the full car's, nine columns) fits 100."""
+
+
+def _header(first: str, width: int, columns: Sequence[tuple[str, str, str]]) -> list[str]:
+    """Two header lines and a rule: each title split at its first space (name over unit or
+    kind), so that every column stays CELL wide."""
+    top, bottom = f"{first:<{width}}", " " * width
+    for _, title, _ in columns:
+        upper, _, lower = title.partition(" ") if " " in title else ("", "", title)
+        top += f"{upper:>{CELL}}"
+        bottom += f"{lower:>{CELL}}"
+    return [top.rstrip(), bottom, "-" * len(bottom)]
+
+
 def format_table(results: Sequence[SilResult]) -> str:
     """One row per strategy with the metrics of compute_metrics."""
-    header = f"{'strategy':<16}" + "".join(f"{title:>15}" for _, title, _ in METRIC_COLUMNS)
-    lines = [header, "-" * len(header)]
+    lines = _header("strategy", 16, METRIC_COLUMNS)
     for r in results:
         cells = []
         for key, _, fmt in METRIC_COLUMNS:
             value = r.metrics[key] * (1e3 if key in _MM else 1.0)
-            cells.append(f"{fmt.format(value):>15}")
+            cells.append(f"{fmt.format(value):>{CELL}}")
         lines.append(f"{r.strategy:<16}" + "".join(cells))
     return "\n".join(lines)
 
@@ -116,11 +130,12 @@ FULL_CAR_COLUMNS = (
     ("body_accel_wk_rms_mps2", "a_B Wk rms", "{:.4f}"),
 )
 BODY_COLUMNS = (
-    ("heave_rms_mps2", "heave rms m/s2", "{:.4f}"),
-    ("pitch_rms_radps2", "pitch rms rad/s2", "{:.4f}"),
-    ("roll_rms_radps2", "roll rms rad/s2", "{:.4f}"),
-    ("heave_wk_rms_mps2", "heave Wk rms m/s2", "{:.4f}"),
+    ("heave_rms_mps2", "heave", "m/s2", "{:.4f}"),
+    ("pitch_rms_radps2", "pitch", "rad/s2", "{:.4f}"),
+    ("roll_rms_radps2", "roll", "rad/s2", "{:.4f}"),
+    ("heave_wk_rms_mps2", "heave Wk", "m/s2", "{:.4f}"),
 )
+"""The body's figures (all RMS): key, name, unit, format."""
 FULL_CAR_SERIES = ("corner_accel", "wheel_load_n", "spring_travel_m", "current_a")
 """Per-corner series of the time-series CSV (columns <name>_<corner>)."""
 
@@ -136,18 +151,19 @@ def format_full_car_tables(results: Sequence[FullCarSilResult]) -> str:
     blocks = []
     for r in results:
         corner_keys = [c for c in FULL_CAR_COLUMNS if c[0] in r.metrics.corners[0]]
-        header = f"{'corner':<8}" + "".join(f"{title:>15}" for _, title, _ in corner_keys)
-        lines = [f"strategy {strategy_label(r.strategy)}", header, "-" * len(header)]
+        lines = [f"strategy {strategy_label(r.strategy)}", *_header("corner", 8, corner_keys)]
         for name, m in zip(CORNERS, r.metrics.corners, strict=True):
             cells = []
             for key, _, fmt in corner_keys:
                 value = m[key] * (1e3 if key in _MM else 1.0)
-                cells.append(f"{fmt.format(value):>15}")
+                cells.append(f"{fmt.format(value):>{CELL}}")
             lines.append(f"{name:<8}" + "".join(cells))
         body = [c for c in BODY_COLUMNS if c[0] in r.metrics.body]
         lines.append(
-            "body    "
-            + ", ".join(f"{title} {fmt.format(r.metrics.body[key])}" for key, title, fmt in body)
+            "body rms: "
+            + ", ".join(
+                f"{name} {fmt.format(r.metrics.body[key])} {unit}" for key, name, unit, fmt in body
+            )
         )
         blocks.append("\n".join(lines))
     return "\n\n".join(blocks)

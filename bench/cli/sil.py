@@ -236,9 +236,10 @@ def run_full_car(args: argparse.Namespace) -> int:
     mode = "ideal-state reference" if args.ideal_state else "sensor-based estimators"
     period_ms = config.schedule(db).sensor_period_s * 1e3
     print(
-        f"SIL, full car ({db.path.name}, loop {period_ms:g} ms): road {road_spec}, "
-        f"{args.duration:g} s, sensors {args.sensors}, {mode}"
+        f"SIL, full car ({db.path.name}, loop {period_ms:g} ms), {args.duration:g} s, "
+        f"sensors {args.sensors}, {mode}"
     )
+    print(f"road {road_spec}")
     print(format_full_car_tables(results))
     simulated_s = args.duration * len(strategies)
     print(

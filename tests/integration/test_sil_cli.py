@@ -35,6 +35,8 @@ def test_sil_writes_table_json_csv_and_the_papers_plots(tmp_path: Path) -> None:
     for png in ("fig3_body_accel.png", "fig4_wheel_load.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "x real time" in result.stdout
+    table = [line for line in result.stdout.splitlines() if not line.startswith("wrote ")]
+    assert max(len(line) for line in table) <= 100  # a 100-column terminal
 
 
 def test_sil_help() -> None:

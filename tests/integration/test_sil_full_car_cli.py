@@ -47,7 +47,9 @@ def test_full_car_writes_tables_json_and_csv_per_strategy(tmp_path: Path) -> Non
     assert "strategy skyhook/skyhook/groundhook/groundhook\n" in text
     for corner in ("FL ", "FR ", "RL ", "RR "):
         assert text.count(f"\n{corner}") == 2  # one row per corner in each table
-    assert text.count("body    heave rms m/s2") == 2 and "a_B Wk rms" in text
+    assert text.count("body rms: heave ") == 2 and "Wk rms" in text
+    lines = [line for line in text.splitlines() if not line.startswith("road ")]  # the user's
+    assert max(len(line) for line in lines) <= 100  # a 100-column terminal
     summary = json.loads((out / "metrics.json").read_text())
     assert summary["vehicle"] == "full"
     assert set(summary["metrics"]) == {"skyhook_modal", "skyhook/skyhook/groundhook/groundhook"}
