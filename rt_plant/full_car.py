@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -315,19 +316,19 @@ class FullCarConstants(NamedTuple):
 class FullCarOutputs(NamedTuple):
     """What the sensors and the metrics see at one instant (floats or arrays).
 
-    body_accel: (heave m/s^2, pitch rad/s^2, roll rad/s^2); per corner, lists of four (FL, FR,
+    body_accel: (heave m/s^2, pitch rad/s^2, roll rad/s^2); per corner, four each (FL, FR,
     RL, RR): wheel_accel (m/s^2), wheel_load (N, clamped at 0), spring_travel (m, > 0
     rebound), relative_velocity (m/s, > 0 rebound), lifted_off (the unclamped tire force is
     negative) and corner_accel (m/s^2: the body's vertical acceleration above the corner).
     """
 
     body_accel: tuple[Num, Num, Num]
-    wheel_accel: list[Num]
-    wheel_load: list[Num]
-    spring_travel: list[Num]
-    relative_velocity: list[Num]
-    lifted_off: list[Num]
-    corner_accel: list[Num]
+    wheel_accel: Sequence[Num]
+    wheel_load: Sequence[Num]
+    spring_travel: Sequence[Num]
+    relative_velocity: Sequence[Num]
+    lifted_off: Sequence[Num]
+    corner_accel: Sequence[Num]
 
 
 def point_acceleration(body_accel: tuple[Num, Num, Num], x_m: float, y_m: float) -> Num:
@@ -338,6 +339,43 @@ def point_acceleration(body_accel: tuple[Num, Num, Num], x_m: float, y_m: float)
     acc += heave
     acc += roll * y_m
     return acc
+
+
+def _corner_motion(
+    c: FullCarConstants, q: list[Num], dq: list[Num], damping_ns_per_m: list[Num], i: int
+) -> tuple[Num, Num, Num]:
+    """Corner i's spring travel s_i and relative velocity v_rel,i (rebound > 0) and its
+    suspension force F_i = c_B s_i + k_B v_rel,i without the anti-roll bar."""
+    s = q[1] * -c.x_m[i]
+    s += q[0]
+    s += q[2] * c.y_m[i]
+    s -= q[3 + i]
+    v = dq[1] * -c.x_m[i]
+    v += dq[0]
+    v += dq[2] * c.y_m[i]
+    v -= dq[3 + i]
+    f = damping_ns_per_m[i] * v
+    f += c.body_spring_n_per_m[i] * s
+    return s, v, f
+
+
+def _tire(
+    c: FullCarConstants, q: list[Num], dq: list[Num], z0: Num, v0: Num, force: Num, i: int
+) -> tuple[Num, Num, Num]:
+    """Wheel i's load (the tire force clamped at 0), its acceleration and whether the tire is
+    lifted off (the unclamped force is negative), the road under it (m, m/s) given."""
+    contact = z0 - q[3 + i]
+    contact *= c.tire_stiffness_n_per_m[i]
+    contact += c.static_wheel_load_n[i]
+    damping = v0 - dq[3 + i]
+    damping *= c.tire_damping_ns_per_m[i]
+    contact += damping
+    off = contact < 0.0
+    contact -= contact * off  # max(tire, 0) as +0.0, for floats and arrays
+    acc = force + contact
+    acc -= c.static_wheel_load_n[i]
+    acc /= c.wheel_mass_kg[i]
+    return contact, acc, off
 
 
 def full_car_outputs(
@@ -351,66 +389,49 @@ def full_car_outputs(
     """The outputs from the state (positions q, rates dq: lists of 7, deviations), k_B per
     corner in force (Ns/m) and the road under each wheel (m, m/s). Plain arithmetic, the same
     for floats and arrays; the suspension force F_i = c_B s_i + k_B v_rel,i (+ anti-roll bar)
-    acts as -F_i on the body."""
-    z, theta, phi = q[0], q[1], q[2]
-    vz, vtheta, vphi = dq[0], dq[1], dq[2]
-    travel: list[Num] = []
-    v_rel: list[Num] = []
-    force: list[Num] = []
-    for i in range(4):
-        s = theta * -c.x_m[i]
-        s += z
-        s += phi * c.y_m[i]
-        s -= q[3 + i]
-        v = vtheta * -c.x_m[i]
-        v += vz
-        v += vphi * c.y_m[i]
-        v -= dq[3 + i]
-        f = damping_ns_per_m[i] * v
-        f += c.body_spring_n_per_m[i] * s
-        travel.append(s)
-        v_rel.append(v)
-        force.append(f)
-    for axle, (left, right) in enumerate(((0, 1), (2, 3))):
-        rate = c.anti_roll_n_per_m[axle]
-        if rate:
-            bar = travel[left] - travel[right]
-            bar *= rate
-            force[left] = force[left] + bar
-            force[right] = force[right] - bar
-    heave = force[0] + force[1]
-    heave += force[2]
-    heave += force[3]
+    acts as -F_i on the body. Tuples, not lists (numba compiles this function for the full
+    car's SIL loop, bench.sim.full_car_kernels, and would put each list on the heap)."""
+    s0, v0, f0 = _corner_motion(c, q, dq, damping_ns_per_m, 0)
+    s1, v1, f1 = _corner_motion(c, q, dq, damping_ns_per_m, 1)
+    s2, v2, f2 = _corner_motion(c, q, dq, damping_ns_per_m, 2)
+    s3, v3, f3 = _corner_motion(c, q, dq, damping_ns_per_m, 3)
+    front, rear = c.anti_roll_n_per_m
+    if front:
+        bar = s0 - s1
+        bar *= front
+        f0 = f0 + bar
+        f1 = f1 - bar
+    if rear:
+        bar = s2 - s3
+        bar *= rear
+        f2 = f2 + bar
+        f3 = f3 - bar
+    heave = f0 + f1
+    heave += f2
+    heave += f3
     heave /= -c.mass_kg
-    pitch = force[0] * c.x_m[0]
-    pitch += force[1] * c.x_m[1]
-    pitch += force[2] * c.x_m[2]
-    pitch += force[3] * c.x_m[3]
+    pitch = f0 * c.x_m[0]
+    pitch += f1 * c.x_m[1]
+    pitch += f2 * c.x_m[2]
+    pitch += f3 * c.x_m[3]
     pitch /= c.pitch_inertia_kg_m2  # -x_i (-F_i) summed
-    roll = force[0] * c.y_m[0]
-    roll += force[1] * c.y_m[1]
-    roll += force[2] * c.y_m[2]
-    roll += force[3] * c.y_m[3]
+    roll = f0 * c.y_m[0]
+    roll += f1 * c.y_m[1]
+    roll += f2 * c.y_m[2]
+    roll += f3 * c.y_m[3]
     roll /= -c.roll_inertia_kg_m2
     body = (heave, pitch, roll)
-    loads: list[Num] = []
-    wheel: list[Num] = []
-    lifted: list[Num] = []
-    corner: list[Num] = []
-    for i in range(4):
-        contact = z0_m[i] - q[3 + i]
-        contact *= c.tire_stiffness_n_per_m[i]
-        contact += c.static_wheel_load_n[i]
-        damping = v0_mps[i] - dq[3 + i]
-        damping *= c.tire_damping_ns_per_m[i]
-        contact += damping
-        off = contact < 0.0
-        contact -= contact * off  # max(tire, 0) as +0.0, for floats and arrays
-        acc = force[i] + contact
-        acc -= c.static_wheel_load_n[i]
-        acc /= c.wheel_mass_kg[i]
-        loads.append(contact)
-        wheel.append(acc)
-        lifted.append(off)
-        corner.append(point_acceleration(body, c.x_m[i], c.y_m[i]))
-    return FullCarOutputs(body, wheel, loads, travel, v_rel, lifted, corner)
+    l0, w0, o0 = _tire(c, q, dq, z0_m[0], v0_mps[0], f0, 0)
+    l1, w1, o1 = _tire(c, q, dq, z0_m[1], v0_mps[1], f1, 1)
+    l2, w2, o2 = _tire(c, q, dq, z0_m[2], v0_mps[2], f2, 2)
+    l3, w3, o3 = _tire(c, q, dq, z0_m[3], v0_mps[3], f3, 3)
+    corner = (
+        point_acceleration(body, c.x_m[0], c.y_m[0]),
+        point_acceleration(body, c.x_m[1], c.y_m[1]),
+        point_acceleration(body, c.x_m[2], c.y_m[2]),
+        point_acceleration(body, c.x_m[3], c.y_m[3]),
+    )
+    return FullCarOutputs(
+        body, (w0, w1, w2, w3), (l0, l1, l2, l3), (s0, s1, s2, s3), (v0, v1, v2, v3),
+        (o0, o1, o2, o3), corner,
+    )  # fmt: skip

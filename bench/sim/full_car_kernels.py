@@ -5,15 +5,13 @@ period by period, bit for bit what the Python objects compute.
 Bit for bit because the loop runs the same arithmetic in the same order:
 
 * the nodes' own plain functions are compiled as they are (``register_jitable``: the laws of
-  :mod:`controller.strategies`, :func:`rt_plant.sensors.lowpass_step`,
-  :func:`ecu_sim.driver.lag_step` and :func:`ecu_sim.driver.silent_tick`); numba keeps IEEE
-  double arithmetic (no fast-math, so no fused multiply-add and no reassociation), ``round``
-  rounds half to even as Python's;
+  :mod:`controller.strategies`, :func:`rt_plant.full_car.full_car_outputs`,
+  :func:`rt_plant.sensors.lowpass_step`, :func:`ecu_sim.driver.lag_step` and
+  :func:`ecu_sim.driver.silent_tick`); numba keeps IEEE double arithmetic (no fast-math, so
+  no fused multiply-add and no reassociation), ``round`` rounds half to even as Python's;
 * what lives in methods (the estimators' updates, ControllerCore.step, EcuDriver's tick, the
-  sensor bank's measure, the fixed-order action step of :mod:`rt_plant.full_car_action`) and
-  :func:`rt_plant.full_car.full_car_outputs` (whose seven lists numba would allocate on the
-  heap: 1.1 us a call, measured) are written here once more,
-  statement for statement, and held to the Python objects by
+  sensor bank's measure, the fixed-order action step of :mod:`rt_plant.full_car_action`) is
+  written here once more, statement for statement, and held to the Python objects by
   tests/unit/sim/test_full_car_compiled.py over every strategy, with and without
   quantization, on roads that lift tires off.
 
@@ -32,6 +30,7 @@ from numba.extending import register_jitable
 
 import controller.strategies as law
 import ecu_sim.driver as ecu_driver
+import rt_plant.full_car as full_car
 import rt_plant.sensors as sensors
 from rt_plant.full_car import N_DOF, N_STATES
 
@@ -55,6 +54,10 @@ for _function in (
     law.safety_exceeded,
     law.hold_remaining,
     law.switching_law_id,
+    full_car._corner_motion,
+    full_car._tire,
+    full_car.point_acceleration,
+    full_car.full_car_outputs,
     sensors.lowpass_step,
     ecu_driver.lag_step,
     ecu_driver.silent_tick,
@@ -265,76 +268,6 @@ def _damping(tables: Any, resolution: Any, top: Any, current: Any, k_out: Any) -
         k_out[i] = tables[i, level]
 
 
-# The outputs as one array (slots below), filled in place: full_car_outputs without its lists
-# (numba allocates each list on the heap: 1.1 us per call with its seven).
-O_BODY, O_WHEEL, O_LOAD, O_TRAVEL, O_REL, O_LIFTED, O_CORNER, N_OUT = 0, 3, 7, 11, 15, 19, 23, 27
-
-
-@njit(cache=True)
-def outputs_into(c: Any, x: Any, damping: Any, z0: Any, v0: Any, o: Any) -> None:
-    """rt_plant.full_car.full_car_outputs into ``o`` (N_OUT,), statement for statement."""
-    z, theta, phi = x[0], x[1], x[2]
-    vz, vtheta, vphi = x[N_DOF], x[N_DOF + 1], x[N_DOF + 2]
-    for i in range(4):
-        s = theta * -c.x_m[i]
-        s += z
-        s += phi * c.y_m[i]
-        s -= x[3 + i]
-        v = vtheta * -c.x_m[i]
-        v += vz
-        v += vphi * c.y_m[i]
-        v -= x[N_DOF + 3 + i]
-        f = damping[i] * v
-        f += c.body_spring_n_per_m[i] * s
-        o[O_TRAVEL + i] = s
-        o[O_REL + i] = v
-        o[O_CORNER + i] = f  # the force, until the corner accelerations below
-    for axle in range(2):
-        left, right = 2 * axle, 2 * axle + 1
-        rate = c.anti_roll_n_per_m[axle]
-        if rate:
-            bar = o[O_TRAVEL + left] - o[O_TRAVEL + right]
-            bar *= rate
-            o[O_CORNER + left] = o[O_CORNER + left] + bar
-            o[O_CORNER + right] = o[O_CORNER + right] - bar
-    f0, f1, f2, f3 = o[O_CORNER], o[O_CORNER + 1], o[O_CORNER + 2], o[O_CORNER + 3]
-    heave = f0 + f1
-    heave += f2
-    heave += f3
-    heave /= -c.mass_kg
-    pitch = f0 * c.x_m[0]
-    pitch += f1 * c.x_m[1]
-    pitch += f2 * c.x_m[2]
-    pitch += f3 * c.x_m[3]
-    pitch /= c.pitch_inertia_kg_m2
-    roll = f0 * c.y_m[0]
-    roll += f1 * c.y_m[1]
-    roll += f2 * c.y_m[2]
-    roll += f3 * c.y_m[3]
-    roll /= -c.roll_inertia_kg_m2
-    o[O_BODY], o[O_BODY + 1], o[O_BODY + 2] = heave, pitch, roll
-    for i in range(4):
-        contact = z0[i] - x[3 + i]
-        contact *= c.tire_stiffness_n_per_m[i]
-        contact += c.static_wheel_load_n[i]
-        damping_n = v0[i] - x[N_DOF + 3 + i]
-        damping_n *= c.tire_damping_ns_per_m[i]
-        contact += damping_n
-        off = contact < 0.0
-        contact -= contact * off
-        acc = o[O_CORNER + i] + contact
-        acc -= c.static_wheel_load_n[i]
-        acc /= c.wheel_mass_kg[i]
-        o[O_LOAD + i] = contact
-        o[O_WHEEL + i] = acc
-        o[O_LIFTED + i] = 1.0 if off else 0.0
-    for i in range(4):  # rt_plant.full_car.point_acceleration
-        a = pitch * -c.x_m[i]
-        a += heave
-        a += roll * c.y_m[i]
-        o[O_CORNER + i] = a
-
-
 @njit(cache=True)
 def control_period(
     first: bool, x: Any, k_b: Any, z_row: Any, v_row: Any, constants: Any,
@@ -343,18 +276,18 @@ def control_period(
     corner_k: Any, schedules: Any, modal_k: Any, ecu_k: Any, delay_len: Any, ecu_div: int,
     quantize: bool, q_sensor: Any, q_duty: Any, q_current: Any,
     y: Any, corner_s: Any, modal_s: Any, ecu_s: Any, delays: Any, current: Any,
-    true: Any, measured: Any, duties: Any, o: Any,
+    true: Any, measured: Any, duties: Any,
 ) -> None:  # fmt: skip
     """One sensor period of one car up to the plant: the outputs now (with the dampers k_b in
     force), the sensors, the controller, the ECU's ticks and the quantizers; ``current`` (4,)
     becomes the period's currents. The rest of the arguments: run_periods's."""
-    outputs_into(constants, x, k_b, z_row, v_row, o)
+    out = full_car.full_car_outputs(constants, x[:N_DOF], x[N_DOF:], k_b, z_row, v_row)
     for i in range(3):
-        true[i] = o[O_CORNER + body_corners[i]]
+        true[i] = out.corner_accel[body_corners[i]]
     for i in range(4):
-        true[3 + i] = o[O_WHEEL + i]
-        true[7 + i] = o[O_TRAVEL + i]
-        true[11 + i] = o[O_LOAD + i]
+        true[3 + i] = out.wheel_accel[i]
+        true[7 + i] = out.spring_travel[i]
+        true[11 + i] = out.wheel_load[i]
     # rt_plant.full_car_sensors.FullCarSensorBank.measure
     if first:
         for i in range(15):
@@ -457,7 +390,6 @@ def run_periods(
     measured = np.zeros(15)
     duties = np.zeros(4)
     true = np.zeros(15)
-    o = np.zeros(N_OUT)
     corner_s = np.zeros((4, N_CORNER_S))
     modal_s = np.zeros((3, 2))
     ecu_s = np.zeros((4, N_ECU_S))
@@ -472,7 +404,7 @@ def run_periods(
             noise[period], load_lo, load_hi, body_corners, corner_m, modal_t, weights,
             modal_deadband, corner_k, schedules, modal_k, ecu_k, delay_len, ecu_div, quantize,
             q_sensor, q_duty, q_current, y, corner_s, modal_s, ecu_s, delays, current, true,
-            measured, duties, o,
+            measured, duties,
         )  # fmt: skip
         for i in range(4):
             currents[period, i] = current[i]
