@@ -4,7 +4,7 @@ the constants and start states of the Python objects that
 
 The packing reads what each object computed for itself (filter coefficients, damper tables,
 ECU gains, quantizer constants), never a formula of its own, so the compiled loop starts from
-the very numbers the Python loop uses. It runs runs without events and without the
+the very numbers the Python loop uses. It runs without events and without the
 ideal-state mode (the Python loop runs those, see :func:`compiled_loop_applies`).
 """
 

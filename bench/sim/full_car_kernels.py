@@ -74,8 +74,8 @@ S_BODY_S1, S_BODY_S2, S_REL_X1, S_REL_Y1, S_REL_PRIMED = range(5)
 S_LOAD_X1, S_LOAD_Y1, S_LOAD_PRIMED, S_INTERNAL, S_REMAINING, S_N, S_V_REL = range(5, 12)
 N_CORNER_S = 12
 # -- ECU constants per channel (row of ``ecu_k``) and state (row of ``ecu_s``) --------------
-E_ALPHA, E_PROPORTIONAL, E_SOFT_A, E_THRESHOLD, E_TIMEOUT, E_RECOVER, E_DEAD = range(7)
-N_ECU_K = 7
+E_ALPHA, E_PROPORTIONAL, E_SOFT_A, E_THRESHOLD, E_TIMEOUT, E_RECOVER = range(6)
+N_ECU_K = 6
 Q_CURRENT, Q_TARGET, Q_FAILSAFE, Q_SINCE, Q_STREAK, Q_TIMEOUT_FAULT, Q_HEAD = range(7)
 N_ECU_S = 7
 # -- quantizers: rows of (scale, offset, minimum, maximum) ----------------------------------
