@@ -74,7 +74,10 @@ def full_car_preview_warnings(
     config: FullCarSilConfig, strategy: str | tuple[str, ...], db: BenchDatabase
 ) -> list[str]:
     """The warnings of a set-up before a live run: its wheel roads' and those of a SIL run of
-    ``config`` (a short preview: FULL_CAR_PREVIEW_S at most, settle_s 0)."""
+    ``config`` (a short preview: FULL_CAR_PREVIEW_S at most, settle_s 0). The preview runs the
+    Python loop (0.5 s for 4 s): the compiled one would make `bench up` import numba and, on a
+    machine without its cache, compile the loop first (about 10 s natively, minutes in an
+    emulated VM)."""
     roads = make_wheel_roads(config.road, config.vehicle.wheelbase_m)
-    result = run_full_car_sil(config, strategy, db, roads)
+    result = run_full_car_sil(config, strategy, db, roads, compiled=False)
     return wheel_road_warnings(roads, config.plant_step_s) + full_car_result_warnings([result], db)

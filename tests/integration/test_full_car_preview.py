@@ -6,6 +6,10 @@ road gives no warning here (the rig's own check refuses it in one line, exit 2).
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -77,3 +81,23 @@ def test_a_rig_refused_before_it_starts_prints_its_one_line_and_no_warning() -> 
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "NO_SUCH_FRAME" in lines[0], result.stderr
+
+
+def test_the_preview_neither_imports_numba_nor_compiles(tmp_path: Path) -> None:
+    """bench up's preview runs the Python loop: no numba import (0.3-0.5 s), no compilation
+    (about 10 s on a machine without numba's cache, minutes in the tier's emulated VM)."""
+    code = (
+        "import sys, argparse\n"
+        "from bench.cli.up import _full_car_preview\n"
+        "args = argparse.Namespace(strategy='skyhook', duration=2.0, road=None,\n"
+        "    sensors='realistic', seed=1, dbc=None, vehicle='full', fmu=None)\n"
+        "assert _full_car_preview(args) == []\n"
+        "print('numba' in sys.modules)\n"
+    )
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty")}
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120,
+        cwd=Path(__file__).resolve().parents[2],
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "False"
