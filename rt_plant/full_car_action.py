@@ -83,8 +83,11 @@ class ActionStep:
     def __init__(self, parts: ZohParts) -> None:
         self.ops = ActionOperators(parts)
         self._forcing = np.zeros(N_STATES)
+        # Per length n: the first product's terms (14, n); the stack (n + 1, n) whose first n
+        # rows take a product's terms and whose last row is w, so that one reduction over its
+        # rows gives sum_j (K_i o_ij) r_j + w_i in that order (the compiled loop's big + w); r.
         self._buffers = {
-            n: (np.empty((N_STATES, n)), np.empty((n, n)), np.empty(n), np.empty(n))
+            n: (np.empty((N_STATES, n)), np.empty((n + 1, n)), np.empty(n))
             for n in (N_CONTACT, N_AUGMENTED)
         }
         self._key: tuple[object, ...] = ()
@@ -122,26 +125,27 @@ class ActionStep:
         mode (bit i: corner i lifted off) and the road at mid-step (m, m/s)."""
         ops = self.ops
         n = N_AUGMENTED if lifted_mode else N_CONTACT
-        first_buf, op_buf, big, w = self._buffers[n]
+        first_buf, stack, r = self._buffers[n]
         first_t, operators_t = self._operators(damping_ns_per_m, lifted_mode)
-        xa = np.array(x)
+        gz, gv, lg = ops.tire_gain_z, ops.tire_gain_v, ops.lift_gain
+        road = [
+            lg[i] if lifted_mode >> i & 1 else z0_mid_m[i] * gz[i] + v0_mid_mps[i] * gv[i]
+            for i in range(4)
+        ]  # each as numpy's (z gz) + (v gv): the same two roundings
         f = self._forcing
-        road = np.array(z0_mid_m) * ops.tire_gain_z
-        road += np.array(v0_mid_mps) * ops.tire_gain_v
-        if lifted_mode:
-            lifted = [lifted_mode >> i & 1 == 1 for i in range(4)]
-            road = np.where(lifted, ops.lift_gain, road)
         f[N_DOF + 3 :] = road
+        xa = np.array(x)
+        w = stack[n]
         np.multiply(first_t, xa[:, None], out=first_buf)
         np.add.reduce(first_buf, axis=0, out=w)
         w[:N_STATES] += f
-        r = w.copy()
+        np.copyto(r, w)
+        r_column = r[:, None]
+        terms = stack[:n]
         for op_t in operators_t:
-            np.multiply(op_t, r[:, None], out=op_buf)
-            np.add.reduce(op_buf, axis=0, out=big)
-            np.add(big, w, out=r)
+            np.multiply(op_t, r_column, out=terms)
+            np.add.reduce(stack, axis=0, out=r)
         out = xa + r[:N_STATES]
-        cols = ops.columns_t[n]
-        out[N_DOF:] += (cols * r[N_STATES:, None]).sum(axis=0)
+        out[N_DOF:] += np.add.reduce(ops.columns_t[n] * r[N_STATES:, None], axis=0)
         result: list[float] = out.tolist()
         return result
