@@ -1,20 +1,22 @@
 """The full car's exact step as the *action* of the degree-d Taylor polynomial on the state
 (:mod:`rt_plant.full_car_batch`'s form), for one vehicle, with every sum in a fixed order.
 
-Per step: w = [A_0 h; C; T] x with the factor rows scaled by the dampers' k_B and the lifted
-flags, plus the road forcing B u h on the state rows; r = w; r = w + (X / n) r for n = d .. 2
-(the same scaling of the factor rows after each product); x' = x + r, the factor rows of r
-expanded into the rate rows. Every matrix-vector product sums its terms in ascending column
-order, starting from the first term: numpy's reduction over the outer axis of a C-contiguous
-(n, m) array adds its rows one after the other, so ``(m_t * v[:, None]).sum(axis=0)`` is that
-sum, and a compiled loop written the same way (:mod:`bench.sim.full_car_compiled`) gives the
-same bits. BLAS (``np.dot``) chooses its own order, which no other code can repeat.
+Per step: w = [A_0 h; C; T] x plus the road forcing B u h on the state rows; r = w;
+r = w + (X / n) r for n = d .. 2; x' = x + r, the factor rows of r expanded into the rate rows.
+The dampers' k_B and the lifted-tire flags enter by row: each operator's factor rows are
+multiplied by them once per damper tuple and tire mode (K_i o_ij, rounded), not the products
+after the sum as in the batch (so the two agree to rounding). Every matrix-vector product sums
+its terms in ascending column order, starting from the first term: numpy's reduction over the
+outer axis of a C-contiguous (n, m) array adds its rows one after the other, so
+``np.add.reduce(m_t * v[:, None], axis=0)`` is that sum, and the compiled loop written the same
+way (:mod:`bench.sim.full_car_kernels`) gives the same bits. BLAS (``np.dot``) chooses its own
+order, which no other code can repeat.
 
 Why the action and not a matrix per damper tuple (:class:`rt_plant.full_car_zoh.StepMatrices`):
 d products of (18, 18) by a vector per step, against d - 1 products of (14, 14) by (14, 14) per
-new tuple (every sensor period in closed loop). In numpy the fixed-order forms cost about the
-same per step (the matrix form's products are 7x dearer without BLAS); compiled, the action is
-a tenth of the matrix form's work.
+new tuple (every sensor period in closed loop); without BLAS the matrix form's products cost
+14.2 us each in numpy (measured), the action's 2 numpy calls per level; compiled, the action is
+a tenth of the matrix form's arithmetic.
 """
 
 from __future__ import annotations
